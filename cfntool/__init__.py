@@ -1,0 +1,31 @@
+"""cfntool: topology of contact force networks (CFN) in particle trajectories.
+
+The public API for users and plugin authors. Importing it is cheap: numba, igraph and
+pyvista are imported inside the functions that need them.
+"""
+
+from .frame import LAYERS, Box, ContactState, Contacts, Frame, FrameError
+from .hookspecs import hookimpl
+from .registry import Metric, PluginError, ReaderSpec, Registry, WriterSpec
+from .trajectory import MemoryTrajectory, Trajectory, TrajectoryView
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "LAYERS",
+    "Box",
+    "ContactState",
+    "Contacts",
+    "Frame",
+    "FrameError",
+    "MemoryTrajectory",
+    "Metric",
+    "PluginError",
+    "ReaderSpec",
+    "Registry",
+    "Trajectory",
+    "TrajectoryView",
+    "WriterSpec",
+    "hookimpl",
+    "__version__",
+]

@@ -1,0 +1,1 @@
+"""Built-in plugin lammps (in progress)."""

@@ -4,7 +4,7 @@ The public API for users and plugin authors. Importing it is cheap: numba, igrap
 pyvista are imported inside the functions that need them.
 """
 
-from .frame import LAYERS, Box, ContactState, Contacts, Frame, FrameError
+from .frame import LAYERS, Box, Contacts, ContactState, Frame, FrameError
 from .hookspecs import hookimpl
 from .registry import Metric, PluginError, ReaderSpec, Registry, WriterSpec
 from .trajectory import MemoryTrajectory, Trajectory, TrajectoryView

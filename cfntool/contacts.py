@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .frame import Box, ContactState, Contacts, Frame, FrameError
+from .frame import Box, Contacts, ContactState, Frame, FrameError
 
 
 def _with_ghosts(positions: np.ndarray, box: Box, cutoff: float) -> tuple[np.ndarray, np.ndarray]:

@@ -232,7 +232,9 @@ class ScopedRegistry:
     def add_reader(self, spec: ReaderSpec) -> None:
         unknown = set(spec.options) - set(READER_OPTIONS)
         if unknown:
-            raise PluginError(f"reader {spec.name!r}: unknown option(s) {sorted(unknown)}; known: {sorted(READER_OPTIONS)}")
+            raise PluginError(
+                f"reader {spec.name!r}: unknown option(s) {sorted(unknown)}; known: {sorted(READER_OPTIONS)}"
+            )
         spec = dataclasses.replace(
             spec, plugin=self.plugin, distribution=self.distribution, options=frozenset(spec.options)
         )

@@ -27,11 +27,12 @@ def _with_ghosts(positions: np.ndarray, box: Box, cutoff: float) -> tuple[np.nda
             continue
         lo = box.origin[axis]
         hi = lo + box.lengths[axis]
-        # After shifting by a tilted lattice vector the other coordinates may leave the box;
-        # that is harmless, ghosts only need the right relative positions.
         near_lo = points[:, axis] < lo + cutoff
         near_hi = points[:, axis] >= hi - cutoff
-        points = np.concatenate([points, points[near_lo] + h[:, axis], points[near_hi] - h[:, axis]])
+        # A tilted lattice vector moves ghosts out of the box along the lower axes: wrap them
+        # back there (by lattice vectors, so they stay images) for the next passes to see them.
+        ghosts = np.concatenate([points[near_lo] + h[:, axis], points[near_hi] - h[:, axis]])
+        points = np.concatenate([points, box.wrap(ghosts, below=axis)[0]])
         owner = np.concatenate([owner, owner[near_lo], owner[near_hi]])
     return points, owner
 

@@ -163,8 +163,8 @@ class Box:
                 out -= k[..., None] * h[:, axis]
         return out
 
-    def wrap(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Wrap positions (N, d) into [origin, origin + L) on periodic axes.
+    def wrap(self, positions: np.ndarray, below: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Wrap positions (N, d) into [origin, origin + L) on periodic axes (only axes < ``below``).
 
         Returns the wrapped positions and the integer image shifts (N, d) that were removed,
         so that positions = wrapped + shifts @ matrix.T.
@@ -172,7 +172,8 @@ class Box:
         pos = np.array(positions, dtype=np.float64, copy=True)
         shifts = np.zeros(pos.shape, dtype=np.int64)
         h = self.matrix
-        for axis in range(self.dimension - 1, -1, -1):
+        top_axis = self.dimension if below is None else below
+        for axis in range(top_axis - 1, -1, -1):
             if self.periodic[axis]:
                 k = np.floor((pos[:, axis] - self.origin[axis]) / self.lengths[axis])
                 pos -= k[:, None] * h[:, axis]

@@ -2,16 +2,28 @@
 
 Frames of a trajectory are correlated, so the naive standard error is too small. Following
 Flyvbjerg & Petersen (J. Chem. Phys. 91, 461, 1989) the series is repeatedly halved into
-blocks of 2^l frames; the standard error of the block means rises with l until blocks are
-longer than the correlation time, then plateaus. We report the largest estimate among the
-levels that still have at least ``MIN_BLOCKS`` blocks (a conservative plateau reading).
+blocks of B = 2^l frames; the standard error of the block means rises with l until blocks
+are longer than the correlation time, then plateaus. The level is chosen by the criterion of
+Lee, Needs & Towler (Phys. Rev. B 84, 245117, 2011): the smallest B with
+B^3 > 2 N (SE_l / SE_0)^4. Series too short to meet it get the largest estimate among levels
+with at least ``MIN_BLOCKS`` blocks (the conservative choice).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-MIN_BLOCKS = 8
+MIN_BLOCKS = 4
+
+
+def _levels(x: np.ndarray) -> list[np.ndarray]:
+    """Standard error of the mean at every blocking level with >= MIN_BLOCKS blocks."""
+    out = []
+    while x.shape[0] >= MIN_BLOCKS:
+        m = x.shape[0]
+        out.append(np.std(x, axis=0, ddof=1) / np.sqrt(m))
+        x = 0.5 * (x[0 : m - m % 2 : 2] + x[1 : m - m % 2 : 2])
+    return out
 
 
 def block_stderr(values: np.ndarray) -> np.ndarray:
@@ -20,12 +32,17 @@ def block_stderr(values: np.ndarray) -> np.ndarray:
     n = x.shape[0]
     if n < 2:
         return np.full(x.shape[1:], np.nan)
-    best = np.std(x, axis=0, ddof=1) / np.sqrt(n)
-    while x.shape[0] // 2 >= MIN_BLOCKS:
-        m = x.shape[0] // 2
-        x = 0.5 * (x[0 : 2 * m : 2] + x[1 : 2 * m : 2])
-        best = np.maximum(best, np.std(x, axis=0, ddof=1) / np.sqrt(m))
-    return best
+    levels = _levels(x)
+    if not levels:
+        return np.std(x, axis=0, ddof=1) / np.sqrt(n)
+    se = np.stack(levels)  # (levels, ...)
+    base = np.where(se[0] > 0, se[0], 1.0)
+    sizes = (2.0 ** np.arange(len(levels))).reshape((-1,) + (1,) * (se.ndim - 1))
+    ok = sizes**3 > 2.0 * n * (se / base) ** 4
+    first = np.where(ok.any(axis=0), ok.argmax(axis=0), -1)
+    fallback = se.max(axis=0)
+    chosen = np.take_along_axis(se, np.maximum(first, 0)[None, ...], axis=0)[0]
+    return np.where(first >= 0, chosen, fallback)
 
 
 def summarize(values: np.ndarray) -> dict[str, object]:

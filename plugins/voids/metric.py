@@ -39,12 +39,11 @@ class Voids(Metric):
     description = "empty grid cells and void domains of the layer's network (2D grid or 3D voxels)"
     units = {
         "empty_cells": "cells",
-        "void_fraction": "fraction of the box area (2D) or volume (3D)",
-        "void_volume": "length^2 in 2D (area), length^3 in 3D: empty_cells times the cell area/volume",
-        "void_domains": "count of connected empty regions",
-        "largest_domain": "cells (0 when there is no empty cell)",
-        "domain_size_histogram": "domains per frame with size in [2^k, 2^(k+1)) cells, k = 0..size_bins-1 "
-        "(the last bin holds every larger domain)",
+        "void_fraction": "fraction of the box area (2D) / volume (3D)",
+        "void_volume": "length^d: area in 2D, volume in 3D",
+        "void_domains": "domains",
+        "largest_domain": "cells",
+        "domain_size_histogram": "domains with 2^k <= size < 2^(k+1) cells, k = 0..size_bins-1 (last bin: larger too)",
     }
 
     def __post_init__(self) -> None:

@@ -30,6 +30,8 @@ class CfnGroup(click.Group):
             return super().invoke(ctx)
         except (FrameError, PluginError, ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
             message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            if isinstance(exc, FileNotFoundError) and exc.filename:
+                message = f"{exc.filename}: no such file"
             raise click.ClickException(str(message)) from None
 
 

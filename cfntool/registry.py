@@ -188,11 +188,11 @@ class Registry:
         if len(sniffed) > 1:
             names = ", ".join(r.name for r in sniffed)
             raise KeyError(f"{path}: several formats recognise this file ({names}); choose one with --format")
+        if not Path(path).exists():
+            raise FileNotFoundError(f"{path}: no such file")
         by_pattern = [r for r in readers if r.matches_pattern(path)]
         if by_pattern:
             return by_pattern[0]
-        if not Path(path).exists():
-            raise FileNotFoundError(f"{path}: no such file")
         raise KeyError(f"{path}: unrecognised trajectory format; known formats: {self._list(readers)}")
 
     @staticmethod

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cfntool import Box, ContactState, Contacts, Frame, FrameError
+from cfntool import Box, Contacts, ContactState, Frame, FrameError
 
 
 def test_minimum_image_lees_edwards_by_hand():

@@ -1,0 +1,196 @@
+"""The geodesic index of a plain graph: exact (ChemNetworks rule or label-invariant) and sampled.
+
+Definitions (docs/geodesic.md has them in full):
+
+* ``chemnetworks``: for each pair u < v of one component the chosen path is the shortest path
+  minimising sum 2^x over its vertices (what Floyd-Warshall with node order 0..N-1 and a strict
+  '>' update returns). A pair is kept iff v is a leaf of T_u and u a leaf of T_v (its path is
+  no sub-chain of another chosen path). count[a] = kept paths through a (endpoints included).
+* ``invariant``: a pair is kept iff no geodesic between them extends at either end (v has no
+  neighbour w with d(u, w) = d(u, v) + 1, nor u one with d(v, w) = d(u, v) + 1). count[a] is the
+  sum over kept pairs of the fraction of their geodesics through a.
+
+For both, total = sum over kept pairs of (d + 1) = sum_a count[a], index = 100 total / N^2.
+``sampled`` estimates either from uniformly sampled sources (stratified by component).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+VARIANTS = ("chemnetworks", "invariant")
+
+
+@dataclass
+class GeodesicResult:
+    """Result for one graph of ``n`` nodes. Sampled results carry standard errors (else 0)."""
+
+    n: int
+    total: float
+    n_kept: float
+    counts: np.ndarray
+    variant: str
+    exact: bool = True
+    total_stderr: float = 0.0
+    n_sources: int = 0
+    kept_pairs: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def index(self) -> float:
+        """100 * total / N^2 (NaN for an empty graph)."""
+        return 100.0 * self.total / self.n**2 if self.n else float("nan")
+
+    @property
+    def index_stderr(self) -> float:
+        return 100.0 * self.total_stderr / self.n**2 if self.n else float("nan")
+
+
+@dataclass
+class ComponentGraph:
+    """CSR adjacency (int32) with nodes grouped by component, original order kept inside each.
+
+    ``order[k]`` is the original id of CSR node k; component c holds CSR nodes
+    ``comp_ptr[c] .. comp_ptr[c+1]-1``.
+    """
+
+    n: int
+    indptr: np.ndarray
+    indices: np.ndarray
+    comp_ptr: np.ndarray
+    order: np.ndarray
+
+    @property
+    def sizes(self) -> np.ndarray:
+        return np.diff(self.comp_ptr)
+
+
+def simple_edges(edges: np.ndarray, n: int) -> np.ndarray:
+    """Edges as unique pairs i < j with self-loops dropped (m, 2) int64; ids are checked against n."""
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if e.size and (e.min() < 0 or e.max() >= n):
+        bad = int(np.flatnonzero((e < 0).any(axis=1) | (e >= n).any(axis=1))[0])
+        raise ValueError(f"edge {bad} is {e[bad].tolist()}; node ids must lie in 0..{n - 1}")
+    lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
+    keys = np.unique(lo[lo != hi] * n + hi[lo != hi])
+    return np.stack([keys // n, keys % n], axis=1) if keys.size else np.zeros((0, 2), np.int64)
+
+
+def component_graph(edges: np.ndarray, n: int) -> ComponentGraph:
+    """Group the nodes of a simple graph by igraph's connected components, as CSR.
+
+    Components come in order of increasing size (ties by first node); a stable sort keeps the
+    original node order inside each component.
+    """
+    import igraph
+
+    e = simple_edges(edges, n)
+    graph = igraph.Graph(n=n, edges=e, directed=False)
+    membership = np.asarray(graph.connected_components().membership, dtype=np.int64)
+    sizes = np.bincount(membership, minlength=int(membership.max()) + 1 if n else 0)
+    rank = np.empty(sizes.size, np.int64)
+    rank[np.argsort(sizes, kind="stable")] = np.arange(sizes.size)
+    order = np.argsort(rank[membership], kind="stable")
+    sizes = np.sort(sizes, kind="stable")
+    comp_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    local = np.empty(n, np.int64)
+    local[order] = np.arange(n)
+    a = np.concatenate([local[e[:, 0]], local[e[:, 1]]])
+    b = np.concatenate([local[e[:, 1]], local[e[:, 0]]])
+    srt = np.lexsort((b, a))
+    indices = b[srt].astype(np.int32)
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=n))]).astype(np.int32)
+    return ComponentGraph(n, indptr, indices, comp_ptr, order)
+
+
+def _kernels():
+    from . import _kernels
+
+    return _kernels
+
+
+def geodesic_exact(
+    edges: np.ndarray, n: int, variant: str = "chemnetworks", *, low_memory: bool = False, max_pairs: int = 0
+) -> GeodesicResult:
+    """Exact total, number of kept pairs and per-node counts.
+
+    Streams the sources and holds O(N) work arrays plus one lower-triangular bit matrix of the
+    largest component (m^2/16 bytes). ``low_memory`` drops the bit matrix and builds the trees
+    of each source's neighbours instead (about 1 + mean degree times slower). ``max_pairs`` > 0
+    also returns up to that many kept pairs (original ids, smaller first, sorted).
+    """
+    _check_variant(variant)
+    k = _kernels()
+    g = component_graph(edges, n)
+    invariant = variant == "invariant"
+    if low_memory:
+        counts = np.zeros(n)
+        s, nk = k.source_totals(g.indptr, g.indices, np.arange(n, dtype=np.int64), invariant, np.full(n, 0.5), counts)
+        total, n_kept = int(s.sum()) // 2, int(nk.sum()) // 2
+        if not invariant:
+            counts = np.rint(counts).astype(np.int64)
+        pairs = np.zeros((0, 2), np.int64)
+    else:
+        counts = np.zeros(n, np.float64 if invariant else np.int64)
+        pairs = np.zeros((max_pairs, 2), np.int64)
+        total, n_kept = k.exact(g.indptr, g.indices, g.comp_ptr, invariant, counts, pairs)
+    kept = None
+    if max_pairs and not low_memory:
+        kept = np.sort(g.order[pairs[: min(n_kept, max_pairs)]], axis=1)
+        kept = kept[np.lexsort((kept[:, 1], kept[:, 0]))]
+    return GeodesicResult(n, int(total), int(n_kept), _to_original(g, counts), variant, kept_pairs=kept)
+
+
+def _to_original(g: ComponentGraph, values: np.ndarray) -> np.ndarray:
+    out = np.empty_like(values)
+    out[g.order] = values
+    return out
+
+
+def _check_variant(variant: str) -> None:
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown geodesic variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+
+
+def geodesic_sampled(
+    edges: np.ndarray, n: int, samples: int, of: str = "chemnetworks", seed: int | Sequence[int] | None = 0
+) -> GeodesicResult:
+    """Unbiased estimate of variant ``of`` (total, kept pairs, counts) from ``samples`` sources.
+
+    Components of at most ``samples`` nodes are done exactly (cost <= samples * N). From the
+    M nodes of the larger ones, k = ``samples`` sources are drawn uniformly without
+    replacement. With S(u) = sum over the kept pairs (u, v) of d(u, v) + 1, their part of the
+    total is M / (2k) sum_sampled S(u); its standard error is M / 2 sqrt((1 - k/M) s^2 / k),
+    s^2 the sample variance of S. The counts are estimated the same way.
+    """
+    _check_variant(of)
+    if samples < 2:
+        raise ValueError(f"samples must be >= 2, got {samples}")
+    k = _kernels()
+    g = component_graph(edges, n)
+    invariant = of == "invariant"
+    # components are sorted by size: the small ones form a prefix of the CSR nodes
+    n_small = int(np.searchsorted(g.sizes, samples, side="right"))
+    start = int(g.comp_ptr[n_small])
+    counts = np.zeros(n)
+    small_counts = np.zeros(n, np.float64 if invariant else np.int64)
+    total, n_kept = k.exact(g.indptr, g.indices, g.comp_ptr[: n_small + 1], invariant, small_counts,
+                            np.zeros((0, 2), np.int64))
+    total, n_kept = float(total), float(n_kept)
+    counts += small_counts
+    var = 0.0
+    pool = n - start
+    if pool:
+        rng = np.random.default_rng(seed)
+        sources = start + np.sort(rng.choice(pool, size=samples, replace=False)).astype(np.int64)
+        w = pool / (2.0 * samples)
+        s, nk = k.source_totals(g.indptr, g.indices, sources, invariant, np.full(samples, w), counts)
+        total += w * float(s.sum())
+        n_kept += w * float(nk.sum())
+        var = (pool / 2.0) ** 2 * (1.0 - samples / pool) * float(np.var(s, ddof=1)) / samples
+    return GeodesicResult(
+        n, total, n_kept, _to_original(g, counts), of, exact=False,
+        total_stderr=float(np.sqrt(var)), n_sources=samples if pool else 0,
+    )

@@ -1,0 +1,58 @@
+"""Metric ``geodesic``: the paper's geodesic index per frame and layer, with per-particle counts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from cfntool import Frame, Metric
+from cfntool.network import layer_edges
+
+from .core import VARIANTS, geodesic_exact, geodesic_sampled
+
+ALL_VARIANTS = (*VARIANTS, "sampled")
+
+
+@dataclass
+class Geodesic(Metric):
+    """Geodesic index eta = 100 total / N^2 of each frame (its mean over frames is the paper's eta).
+
+    ``variant``: ``chemnetworks`` (exact, the paper's numbers), ``invariant`` (exact,
+    label-independent) or ``sampled`` (estimate of variant ``of`` from about ``samples``
+    uniformly drawn sources, with a standard error; seeded by ``seed`` and the frame's step).
+    ``low_memory`` makes the exact variants skip their N^2/16-byte bit matrix (slower).
+    """
+
+    variant: str = "chemnetworks"
+    of: str = "chemnetworks"
+    samples: int = 1000
+    seed: int = 0
+    low_memory: bool = False
+
+    name = "geodesic"
+    description = "geodesic index (ChemNetworks rule, label-invariant, or sampled) and per-particle counts"
+    units = {
+        "index": "percent: 100 total / N^2, N = all particles of the frame",
+        "total": "node visits: sum over kept geodesics of their number of nodes (d + 1)",
+        "n_kept": "kept geodesics (node pairs)",
+        "index_stderr": "percent: sampling standard error of the frame's index (sampled only)",
+        "counts": "kept geodesics through the particle, endpoints included (fractional for invariant)",
+    }
+    fields = frozenset({"counts"})
+
+    def __post_init__(self) -> None:
+        if self.variant not in ALL_VARIANTS:
+            raise ValueError(f"variant must be one of {', '.join(ALL_VARIANTS)}, got {self.variant!r}")
+        if self.of not in VARIANTS:
+            raise ValueError(f"of must be one of {', '.join(VARIANTS)}, got {self.of!r}")
+        if self.samples < 2:
+            raise ValueError(f"samples must be >= 2, got {self.samples}")
+
+    def compute(self, frame: Frame, layer: str) -> dict[str, Any]:
+        edges = layer_edges(frame, layer)
+        if self.variant == "sampled":
+            r = geodesic_sampled(edges, frame.n, self.samples, self.of, seed=[self.seed, max(frame.step, 0)])
+            return {"index": r.index, "total": r.total, "n_kept": r.n_kept,
+                    "index_stderr": r.index_stderr, "counts": r.counts}
+        r = geodesic_exact(edges, frame.n, self.variant, low_memory=self.low_memory)
+        return {"index": r.index, "total": float(r.total), "n_kept": float(r.n_kept), "counts": r.counts}

@@ -1,0 +1,219 @@
+"""The explicit-Euler step loop (LF-DEM integration_method 0), compiled: many steps per call, no Python per step.
+
+Each step: assemble R and the loads at the current configuration, solve (PCG preconditioned by a possibly
+older factorisation, warm-started), fix the shear rate (stress control: gamma = (sigma* - sigma_I)/sigma_P),
+pick dt, move, and update the pairs. The loop returns to Python at the output strain, when the neighbour list
+needs rebuilding, or when something went wrong (status codes below).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_STATIC, loads, relative_surface_velocity, update_pairs
+from .resistance import assemble
+from .solver import factorize, pcg
+from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
+
+# float parameters (prm)
+(P_LX, P_LY, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
+ P_RLIST, P_MAXOV, P_JAM, P_STALL, P_AREA) = range(20)
+N_PRM = 20
+# integer parameters (iprm)
+I_CONTROL, I_MAXIT, I_REFIT, I_STALLN = range(4)
+N_IPRM = 4
+# float state (sv)
+(V_STRAIN, V_TIME, V_D, V_GAMMA, V_STRAIN_LIST, V_OVERLAP_WIN, V_STRETCH_WIN, V_SIGMA_P, V_SIGMA_I,
+ V_OVERLAP) = range(10)
+N_SV = 10
+# integer state (iv)
+I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE = range(7)
+N_IV = 7
+
+# status codes
+ST_OUTPUT, ST_REBUILD, ST_CHUNK, ST_JAMMED, ST_STALLED, ST_NONFINITE, ST_OVERLAP, ST_SOLVER, ST_NOTSPD = range(9)
+
+
+@njit(cache=True)
+def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, diag, off, fl, qp, qi,
+                     perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
+                     r, z, p, ap, work, b2, prm, iprm, sv, iv):
+    """Assemble and solve at the current configuration; sets sv[V_GAMMA] and the non-affine velocities.
+
+    Rate control: qp <- R^{-1}(gamma F_P + F_I) (one right-hand side). Stress control: qp <- R^{-1} F_P at unit
+    rate and qi <- R^{-1} F_I, then gamma from the xy stress. Returns a status (ST_OUTPUT meaning success).
+    """
+    n = radii.shape[0]
+    ly = prm[P_LY]
+    assemble(radii, prm[P_SD], pi, pj, nvec, pc, mode, diag, off)
+    loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl)
+    stress_control = iprm[I_CONTROL] == 1
+    nrhs = 2 if stress_control else 1
+    if stress_control:
+        for t in range(3 * n):
+            b2[0, t] = fl[G_HYDRO, t] + fl[G_DASH, t]
+            b2[1, t] = fl[G_REP, t] + fl[G_CONT, t]
+    else:
+        g = prm[P_TARGET]
+        for t in range(3 * n):
+            b2[0, t] = g * (fl[G_HYDRO, t] + fl[G_DASH, t]) + fl[G_REP, t] + fl[G_CONT, t]
+    x = np.empty((nrhs, 3 * n))
+    x[0] = qp
+    if stress_control:
+        x[1] = qi
+    b = b2[:nrhs]
+    for attempt in range(2):
+        if iv[I_REFACTOR] != 0:
+            if not factorize(n, perm, diag, off, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr,
+                             lrow, lval, dinv):
+                return ST_NOTSPD
+            iv[I_REFACTOR] = 0
+            iv[I_NFACTOR] += 1
+        its = pcg(diag, pi, pj, off, mode, perm, colptr, lrow, lval, dinv, b, x, prm[P_TOL], iprm[I_MAXIT],
+                  r[:nrhs], z[:nrhs], p[:nrhs], ap[:nrhs], work[:nrhs])
+        iv[I_NSOLVE] += 1
+        if its >= 0:
+            iv[I_LASTIT] = its
+            iv[I_TOTIT] += its
+            if its > iprm[I_REFIT]:
+                iv[I_REFACTOR] = 1
+            break
+        iv[I_REFACTOR] = 1
+        if attempt == 1:
+            return ST_SOLVER
+    qp[:] = x[0]
+    if stress_control:
+        qi[:] = x[1]
+        s6 = 6.0 * math.pi / prm[P_AREA]
+        sp_ = np.zeros(3)
+        gu_stress(pi, pj, nvec, pc, mode, qp, sp_)
+        me_stress(pi, nvec, pc, mode, 1.0, sp_)
+        contact_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, fspring, False, qp, 1.0, sp_)
+        si = np.zeros(3)
+        gu_stress(pi, pj, nvec, pc, mode, qi, si)
+        repulsion_stress(pi, nvec, rr, mode, frep, si)
+        contact_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, fspring, True, qi, 0.0, si)
+        sig_p = s6 * sp_[1] + 1.0  # the solvent adds exactly gamma to the printed xy stress
+        sig_i = s6 * si[1]
+        sv[V_SIGMA_P] = sig_p
+        sv[V_SIGMA_I] = sig_i
+        sv[V_GAMMA] = (prm[P_TARGET] - sig_i) / sig_p
+    else:
+        sv[V_GAMMA] = prm[P_TARGET]
+    return ST_OUTPUT
+
+
+@njit(cache=True)
+def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc, mode, frep, fspring, disp,
+              diag, off, fl, qp, qi, vel, omega,
+              perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
+              r, z, p, ap, work, b2, prm, iprm, sv, iv, strain_stop, max_steps):
+    """Advance until the strain reaches ``strain_stop`` (ST_OUTPUT) or another status; at most ``max_steps``."""
+    n = radii.shape[0]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    stress_control = iprm[I_CONTROL] == 1
+    margin = prm[P_DISP] * (2.0 + prm[P_RLIST])  # what one more step can add to the pair displacement bound
+    for _ in range(max_steps):
+        if sv[V_STRAIN] >= strain_stop:
+            return ST_OUTPUT
+        st = solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, diag, off, fl, qp, qi,
+                              perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
+                              r, z, p, ap, work, b2, prm, iprm, sv, iv)
+        if st != ST_OUTPUT:
+            return st
+        g = sv[V_GAMMA]
+        if not math.isfinite(g):
+            return ST_NONFINITE
+        if stress_control and g <= prm[P_JAM]:
+            return ST_JAMMED
+        umax = 0.0
+        for k in range(n):
+            if stress_control:
+                ux = g * qp[3 * k] + qi[3 * k]
+                uy = g * qp[3 * k + 1] + qi[3 * k + 1]
+                w = g * qp[3 * k + 2] + qi[3 * k + 2]
+            else:
+                ux = qp[3 * k]
+                uy = qp[3 * k + 1]
+                w = qp[3 * k + 2]
+            u2 = ux * ux + uy * uy
+            if not math.isfinite(u2 + w):
+                return ST_NONFINITE
+            umax = max(umax, u2)
+            vel[k, 0] = ux + g * pos[k, 1]
+            vel[k, 1] = uy
+            omega[k] = w - 0.5 * g
+        umax = math.sqrt(umax)
+        wmax = relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
+        vmax = max(umax, wmax)
+        dt = prm[P_DISP] / vmax if vmax > 0.0 else math.inf
+        if g * dt > prm[P_DISP]:
+            dt = prm[P_DISP] / g
+        landed = False
+        if g * dt >= strain_stop - sv[V_STRAIN]:
+            dt = (strain_stop - sv[V_STRAIN]) / g
+            landed = True
+        if not math.isfinite(dt):
+            return ST_NONFINITE
+        # move
+        dgam = g * dt
+        sv[V_STRAIN] = strain_stop if landed else sv[V_STRAIN] + dgam
+        sv[V_TIME] += dt
+        d = (sv[V_D] + g * ly * dt) % lx
+        if d >= lx:
+            d -= lx
+        sv[V_D] = d
+        dmax = 0.0
+        for k in range(n):
+            ux = vel[k, 0] - g * pos[k, 1]
+            uy = vel[k, 1]
+            disp[k, 0] += ux * dt
+            disp[k, 1] += uy * dt
+            dmax = max(dmax, disp[k, 0] * disp[k, 0] + disp[k, 1] * disp[k, 1])
+            x = pos[k, 0] + vel[k, 0] * dt
+            y = pos[k, 1] + vel[k, 1] * dt
+            if y >= ly:
+                y -= ly
+                x -= d
+            elif y < 0.0:
+                y += ly
+                x += d
+            x = x % lx
+            if x >= lx:
+                x -= lx
+            if y >= ly:
+                y -= ly
+            pos[k, 0] = x
+            pos[k, 1] = y
+            angle[k] += omega[k] * dt
+        sv[V_STRAIN_LIST] += abs(dgam)
+        iv[I_STEP] += 1
+        if dgam < prm[P_STALL]:
+            iv[I_STALLC] += 1
+            if iv[I_STALLC] >= iprm[I_STALLN]:
+                return ST_STALLED
+        else:
+            iv[I_STALLC] = 0
+        worst = update_pairs(pos, radii, lx, ly, d, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, dt,
+                             prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT], prm[P_MUS], prm[P_MUD],
+                             prm[P_TC], pc, mode, frep, fspring)
+        sv[V_OVERLAP] = worst
+        if worst > sv[V_OVERLAP_WIN]:
+            sv[V_OVERLAP_WIN] = worst
+        for q in range(pi.shape[0]):
+            if state[q] >= STATE_STATIC:
+                s = math.sqrt(xi[q, 0] * xi[q, 0] + xi[q, 1] * xi[q, 1])
+                if s > sv[V_STRETCH_WIN]:
+                    sv[V_STRETCH_WIN] = s
+        if worst > prm[P_MAXOV]:
+            return ST_OVERLAP
+        bound = 2.0 * math.sqrt(dmax) + sv[V_STRAIN_LIST] * prm[P_RLIST]
+        if bound > prm[P_SKIN] - margin:
+            return ST_REBUILD
+        if landed:
+            return ST_OUTPUT
+    return ST_CHUNK

@@ -1,0 +1,89 @@
+"""Simulation parameters (LF-DEM repulsive units: F_R = 1, small radius a = 1, time t0 = 6 pi eta0 a^2 / F_R)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+_CONTROLS = ("rate", "stress")
+_KN_MODES = ("fixed", "proportional", "adaptive")
+
+
+@dataclass(frozen=True)
+class Params:
+    """All model and numerical parameters.
+
+    Physical inputs follow LF-DEM's names and defaults. ``target`` is the printed shear rate (rate control,
+    units 1/t0) or the printed shear stress (stress control, units eta0*gdot0 = F_R/(6 pi a^2)).
+    """
+
+    control: str = "rate"
+    target: float = 1.0
+    phi: float | None = None  # informational: area fraction of the run (configurations carry their own)
+    lub_max_gap: float = 0.5  # interaction range: r < (2 + lub_max_gap)(a_i + a_j)/2
+    lub_reduce_parameter: float = 1e-3  # delta: lubrication regularisation 1/(h + delta)
+    repulsive_length: float = 0.05  # Debye length lambda_D in units of a
+    kn: float = 1e4  # normal spring, F_R/a
+    kt_ratio: float = 0.5  # kt = kt_ratio * kn
+    mu: float = 1.0  # static friction coefficient
+    mu_dynamic: float | None = None  # dynamic friction coefficient; None: equal to mu
+    contact_relaxation_time: float = 1e-3  # t_c in t0; normal dashpot 4 kn t_c (<= 0: 1/delta)
+    sd_coeff: float = 1.0  # one-body drag multiplier
+    disp_max: float = 1e-3  # maximal displacement per step, units of a
+    kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
+    kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress
+    kn_min: float = 100.0  # lower bound of kn in the proportional and adaptive modes
+    overlap_normal_target: float = 0.04  # adaptive mode: keep max normal overlap below this (units of a)
+    overlap_tangential_target: float = 0.02  # adaptive mode: keep max tangential stretch below this
+    solver_tol: float = 1e-9  # PCG: ||R q - F|| <= solver_tol * ||F|| for every right-hand side
+    solver_max_iter: int = 200  # PCG iterations before a fresh factorisation is forced
+    refactor_iter: int = 6  # refactorise the preconditioner when a solve needed more iterations than this
+    skin: float = 0.4  # neighbour-list skin (units of a)
+    max_overlap: float = 0.5  # blow-up guard: an overlap a_i + a_j - r above this (units of a) stops the run
+    jam_rate: float = 0.0  # stress control: shear rate <= jam_rate stops the run with JammedError
+    stall_steps: int = 20000  # stress control: this many consecutive steps with strain/step below
+    stall_strain_per_step: float = 1e-9  # ... this value stop the run with JammedError
+
+    def __post_init__(self) -> None:
+        if self.control not in _CONTROLS:
+            raise ValueError(f"control must be one of {_CONTROLS}, got {self.control!r}")
+        if self.kn_mode not in _KN_MODES:
+            raise ValueError(f"kn_mode must be one of {_KN_MODES}, got {self.kn_mode!r}")
+        if self.kn_mode == "proportional" and self.control != "stress":
+            raise ValueError("kn_mode='proportional' needs stress control (kn = kn_per_stress * target stress)")
+        if not 0.0 < self.lub_max_gap < 1.0:
+            raise ValueError("lub_max_gap must lie in (0, 1) (tangential lubrication model)")
+        for name in ("lub_reduce_parameter", "repulsive_length", "kn", "disp_max", "solver_tol", "sd_coeff"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0")
+        if self.control == "rate" and not self.target > 0.0:
+            raise ValueError("rate control needs a positive target shear rate")
+        if self.skin <= 0.0:
+            raise ValueError("skin must be > 0")
+
+    @property
+    def mu_d(self) -> float:
+        """Dynamic friction coefficient."""
+        return self.mu if self.mu_dynamic is None else self.mu_dynamic
+
+    @property
+    def kn_initial(self) -> float:
+        """Normal stiffness at the start of a run (the proportional mode scales it with the target)."""
+        if self.kn_mode == "proportional":
+            return max(self.kn_min, self.kn_per_stress * abs(self.target))
+        return self.kn
+
+    def replace(self, **changes: object) -> Params:
+        """Copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def preset(cls, name: str, **overrides: object) -> Params:
+        """Named parameter sets: ``lfdem`` (LF-DEM defaults, lambda_D = 0.05) and ``paper`` (lambda_D = 0.02, mu = 1)."""
+        presets: dict[str, dict[str, object]] = {
+            "lfdem": {},
+            "paper": {"repulsive_length": 0.02, "mu": 1.0},
+        }
+        if name not in presets:
+            raise ValueError(f"unknown preset {name!r}; choose from {sorted(presets)}")
+        return cls(**{**presets[name], **overrides})

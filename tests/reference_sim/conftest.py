@@ -1,0 +1,37 @@
+"""Shared fixtures: the LF-DEM oracle (shared/validation next to the repository)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+VALIDATION = Path(__file__).parents[2].parent / "shared" / "validation"
+
+
+@pytest.fixture(scope="session")
+def oracle() -> dict:
+    path = VALIDATION / "lfdem_t0.json"
+    if not path.exists():
+        pytest.skip(f"LF-DEM oracle not found: {path} (shared/validation must sit next to the repository)")
+    return json.loads(path.read_text())
+
+
+def oracle_params(case_params: dict, control: str, value: float):
+    """Params matching the oracle's stated LF-DEM parameters."""
+    from reference_sim import Params
+
+    return Params.preset(
+        "lfdem",
+        control=control,
+        target=value,
+        lub_max_gap=case_params["lub_max_gap"],
+        lub_reduce_parameter=case_params["lub_reduce_parameter (delta)"],
+        repulsive_length=case_params["repulsive_length (lambda_D)"],
+        mu=case_params["mu"],
+        kn=case_params["kn"],
+        kt_ratio=case_params["kt"] / case_params["kn"],
+        contact_relaxation_time=case_params["contact_relaxation_time"],
+        sd_coeff=case_params["one_body_drag (sd_coeff)"],
+    )

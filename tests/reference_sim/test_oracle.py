@@ -1,0 +1,93 @@
+"""LF-DEM oracle: t = 0 values to LF-DEM's printed precision; strain-0.05 rows loosely."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from .conftest import VALIDATION, oracle_params
+
+T0_KEYS = {  # oracle key -> (our evaluate() key, component index or None)
+    "shear_rate": ("shear_rate", None),
+    "viscosity": ("viscosity", None),
+    "viscosity_hydro": ("viscosity_hydro", None),
+    "viscosity_repulsion": ("viscosity_repulsion", None),
+    "stress_xx": ("stress", 0),
+    "stress_xy": ("stress", 1),
+    "stress_yy": ("stress", 2),
+    "hydro_stress_xx": ("stress_hydro", 0),
+    "hydro_stress_xy": ("stress_hydro", 1),
+    "hydro_stress_yy": ("stress_hydro", 2),
+    "repulsion_stress_xx": ("stress_repulsion", 0),
+    "repulsion_stress_xy": ("stress_repulsion", 1),
+    "repulsion_stress_yy": ("stress_repulsion", 2),
+    "interacting_pairs": ("interacting_pairs", None),
+}
+
+
+def printed_tolerance(value: float) -> float:
+    """Half a unit of the last of 6 printed significant digits, plus 1e-12."""
+    if value == 0.0:
+        return 1e-12
+    exponent = math.floor(math.log10(abs(value)))
+    return 0.5 * 10.0 ** (exponent - 5) + 1e-12
+
+
+def _runs(oracle):
+    for cname, case in oracle["cases"].items():
+        for rname, run in case["runs"].items():
+            yield cname, case, rname, run
+
+
+def test_oracle_t0_all_values(oracle):
+    from reference_sim import Simulation, read_lfdem_config
+
+    checked = 0
+    failures = []
+    worst = 0.0
+    for cname, case, rname, run in _runs(oracle):
+        cfg = read_lfdem_config(VALIDATION / case["config_file"])
+        assert cfg.n == case["N"]
+        assert cfg.phi == pytest.approx(case["phi"], rel=1e-9)
+        sim = Simulation(cfg, oracle_params(oracle["parameters"], run["control"], run["value"]))
+        ev = sim.evaluate()
+        assert ev["contacts"]["total"] == 0
+        assert ev["min_gap"] == pytest.approx(case["min_reduced_gap"], rel=1e-9)
+        for key, expected in run["t0"].items():
+            ours_key, comp = T0_KEYS[key]
+            ours = ev[ours_key] if comp is None else ev[ours_key][comp]
+            diff = abs(float(ours) - expected)
+            worst = max(worst, diff / abs(expected) if expected else diff)
+            checked += 1
+            if diff > printed_tolerance(expected):
+                failures.append(f"{cname}/{rname}/{key}: LF-DEM {expected}, ours {ours}")
+    assert not failures, failures
+    assert checked == 112
+    assert worst < 5e-6
+
+
+@pytest.mark.parametrize("case_run", ["a/s10", "a/r1", "e/s10", "e/r1"])
+def test_oracle_strain_005_loose(oracle, case_run):
+    """Rows at strain 0.05: time stepping and contacts; a few per cent (LF-DEM prints rounded values)."""
+    from reference_sim import Simulation, read_lfdem_config
+
+    cname, rname = case_run.split("/")
+    case = oracle["cases"][cname]
+    run = case["runs"][rname]
+    row = run["at_strain_0.05_loose"]
+    sim = Simulation(read_lfdem_config(VALIDATION / case["config_file"]),
+                     oracle_params(oracle["parameters"], run["control"], run["value"]))
+    snap = None
+    for snap in sim.run(strain=row["strain"], output_strain=row["strain"]):
+        pass
+    assert snap.strain == pytest.approx(row["strain"], abs=1e-12)
+    assert snap.shear_rate == pytest.approx(row["shear_rate"], rel=0.02)
+    assert snap.viscosity == pytest.approx(row["viscosity"], rel=0.02)
+    # LF-DEM's contacts_per_particle is the coordination number 2 * contacts / N
+    z = 2.0 * snap.contact_counts["total"] / cfg_n(case)
+    assert z == pytest.approx(row["contacts_per_particle"], abs=0.03)
+
+
+def cfg_n(case: dict) -> int:
+    return int(case["N"])

@@ -18,8 +18,18 @@ def oracle() -> dict:
     return json.loads(path.read_text())
 
 
-def oracle_params(case_params: dict, control: str, value: float):
-    """Params matching the oracle's stated LF-DEM parameters."""
+@pytest.fixture(scope="session")
+def validation_dir() -> Path:
+    return VALIDATION
+
+
+@pytest.fixture(scope="session")
+def oracle_params():
+    """Params matching the oracle's stated LF-DEM parameters: oracle_params(parameters, control, value)."""
+    return _oracle_params
+
+
+def _oracle_params(case_params: dict, control: str, value: float):
     from reference_sim import Params
 
     return Params.preset(

@@ -6,8 +6,6 @@ import math
 
 import pytest
 
-from .conftest import VALIDATION, oracle_params
-
 T0_KEYS = {  # oracle key -> (our evaluate() key, component index or None)
     "shear_rate": ("shear_rate", None),
     "viscosity": ("viscosity", None),
@@ -40,14 +38,14 @@ def _runs(oracle):
             yield cname, case, rname, run
 
 
-def test_oracle_t0_all_values(oracle):
+def test_oracle_t0_all_values(oracle, oracle_params, validation_dir):
     from reference_sim import Simulation, read_lfdem_config
 
     checked = 0
     failures = []
     worst = 0.0
     for cname, case, rname, run in _runs(oracle):
-        cfg = read_lfdem_config(VALIDATION / case["config_file"])
+        cfg = read_lfdem_config(validation_dir / case["config_file"])
         assert cfg.n == case["N"]
         assert cfg.phi == pytest.approx(case["phi"], rel=1e-9)
         sim = Simulation(cfg, oracle_params(oracle["parameters"], run["control"], run["value"]))
@@ -67,8 +65,8 @@ def test_oracle_t0_all_values(oracle):
     assert worst < 5e-6
 
 
-@pytest.mark.parametrize("case_run", ["a/s10", "a/r1", "e/s10", "e/r1"])
-def test_oracle_strain_005_loose(oracle, case_run):
+@pytest.mark.parametrize("case_run", ["a/s1", "a/s10", "a/r1", "a/r0.1", "e/s1", "e/s10", "e/r1", "e/r0.1"])
+def test_oracle_strain_005_loose(oracle, oracle_params, validation_dir, case_run):
     """Rows at strain 0.05: time stepping and contacts; a few per cent (LF-DEM prints rounded values)."""
     from reference_sim import Simulation, read_lfdem_config
 
@@ -76,7 +74,7 @@ def test_oracle_strain_005_loose(oracle, case_run):
     case = oracle["cases"][cname]
     run = case["runs"][rname]
     row = run["at_strain_0.05_loose"]
-    sim = Simulation(read_lfdem_config(VALIDATION / case["config_file"]),
+    sim = Simulation(read_lfdem_config(validation_dir / case["config_file"]),
                      oracle_params(oracle["parameters"], run["control"], run["value"]))
     snap = None
     for snap in sim.run(strain=row["strain"], output_strain=row["strain"]):
@@ -85,9 +83,5 @@ def test_oracle_strain_005_loose(oracle, case_run):
     assert snap.shear_rate == pytest.approx(row["shear_rate"], rel=0.02)
     assert snap.viscosity == pytest.approx(row["viscosity"], rel=0.02)
     # LF-DEM's contacts_per_particle is the coordination number 2 * contacts / N
-    z = 2.0 * snap.contact_counts["total"] / cfg_n(case)
+    z = 2.0 * snap.contact_counts["total"] / case["N"]
     assert z == pytest.approx(row["contacts_per_particle"], abs=0.03)
-
-
-def cfg_n(case: dict) -> int:
-    return int(case["N"])

@@ -1,0 +1,281 @@
+"""Built-in plugin ``gsd``: HOOMD-blue GSD files, read and written (contacts as bonds, for OVITO).
+
+Box convention. HOOMD boxes are centred on 0 and their tilt factors are dimensionless: the
+lattice vectors are a1 = (Lx, 0, 0), a2 = (xy Ly, Ly, 0), a3 = (xz Lz, yz Lz, Lz). cfntool (and
+LAMMPS) tilts are lengths, so tilt = (xy Ly, xz Lz, yz Lz), and the box corner is
+-(a1 + a2 + a3) / 2. The writer wraps positions into the HOOMD box, records the removed
+lattice shifts in ``particles/image`` and the cfntool box origin in ``log/cfntool/origin``, so
+that reading gives back the original (unwrapped) positions; files from elsewhere are read with
+the corner as origin.
+
+Contacts are bonds of types ``frictionless``, ``nonsliding``, ``sliding`` (the contact state);
+forces, when known, are ``log/bonds/force_normal`` (M,) and ``log/bonds/force_tangential`` (M, d).
+Bonds of other types are not contacts (the frame then has none). The HOOMD schema stores
+positions, velocities and diameters in single precision: a round trip keeps them to float32
+accuracy, and everything else (ids, types, contacts, forces, box, step, time, strain) exactly.
+
+``gsd`` is imported inside the functions that need it (plugins must import fast).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cfntool import Box, Contacts, ContactState, Frame, FrameError, ReaderSpec, Trajectory, WriterSpec, hookimpl
+
+BOND_TYPES = ["frictionless", "nonsliding", "sliding"]
+_STATE_OF = {name: int(state) for name, state in zip(BOND_TYPES, ContactState)}
+
+
+def hoomd_box(box: Box) -> tuple[list[float], np.ndarray]:
+    """The HOOMD box [Lx, Ly, Lz, xy, xz, yz] of a cfntool Box and its centre in cfntool coordinates."""
+    if box.dimension == 2:
+        lx, ly = box.lengths
+        lz, txy, txz, tyz = 1.0, float(box.tilt[0]), 0.0, 0.0
+    else:
+        lx, ly, lz = box.lengths
+        txy, txz, tyz = (float(t) for t in box.tilt)
+    h = _lattice(lx, ly, lz, txy, txz, tyz)
+    centre = np.zeros(3)
+    centre[: box.dimension] = box.origin
+    centre += h.sum(axis=1) / 2
+    return [float(lx), float(ly), float(lz), txy / ly, txz / lz, tyz / lz], centre
+
+
+def _lattice(lx: float, ly: float, lz: float, txy: float, txz: float, tyz: float) -> np.ndarray:
+    """Lattice vectors as columns, tilts as lengths."""
+    return np.array([[lx, txy, txz], [0.0, ly, tyz], [0.0, 0.0, lz]])
+
+
+def read_box(hbox: Any, dimensions: int, log: Mapping[str, Any], where: str) -> tuple[Box, np.ndarray, np.ndarray]:
+    """The cfntool Box of a GSD frame, its 3x3 lattice and the HOOMD box centre in cfntool coordinates.
+
+    The HOOMD box is single precision; the writer's exact copy (``log/cfntool/box``: Lx, Ly, Lz
+    and the tilts as lengths) is used when it agrees with it to float32 accuracy.
+    """
+    lx, ly, lz, xy, xz, yz = (float(v) for v in hbox)
+    values = [lx, ly, lz, xy * ly, xz * lz, yz * lz]
+    exact = log.get("cfntool/box")
+    if exact is not None:
+        exact = np.asarray(exact, dtype=np.float64).ravel()
+        if exact.size == 6 and np.allclose(exact, values, rtol=1e-6, atol=1e-6 * max(lx, ly, lz)):
+            values = exact.tolist()
+    h = _lattice(*values)
+    origin = log.get("cfntool/origin")
+    if origin is None:
+        origin3 = -h.sum(axis=1) / 2
+    else:
+        origin3 = np.zeros(3)
+        origin = np.asarray(origin, dtype=np.float64).ravel()
+        origin3[: origin.size] = origin
+    periodic = np.asarray(log.get("cfntool/periodic", [1, 1, 1])).astype(bool)[:dimensions]
+    if dimensions == 2:
+        box = Box(values[:2], origin3[:2], periodic, values[3:4], source=where)
+    else:
+        box = Box(values[:3], origin3, periodic, values[3:], source=where)
+    return box, h, origin3 + h.sum(axis=1) / 2
+
+
+# -- reading ----------------------------------------------------------------------------------
+class GSDTrajectory(Trajectory):
+    """A GSD (HOOMD schema) file; opened lazily (again after unpickling)."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = str(path)
+        self._file: Any = None
+        self._pid = -1
+        f = self._handle()
+        self._n = len(f)
+        if self._n == 0:
+            raise FrameError(f"{self.path}: no frame")
+        first = f[0]
+        log = first.log
+        self.metadata = {"format": "gsd", "dimension": int(first.configuration.dimensions)}
+        if "cfntool/mu" in log:
+            self.metadata["mu"] = float(np.asarray(log["cfntool/mu"]).ravel()[0])
+
+    def _handle(self) -> Any:
+        import gsd.hoomd
+
+        if self._file is None or self._pid != os.getpid():
+            try:
+                self._file = gsd.hoomd.open(self.path, "r")
+            except Exception as exc:  # noqa: BLE001 - gsd raises several types for a bad file
+                raise FrameError(f"{self.path}: not a readable GSD file: {exc}") from None
+            self._pid = os.getpid()
+        return self._file
+
+    def __len__(self) -> int:
+        return self._n
+
+    def _read(self, index: int) -> Frame:
+        snap = self._handle()[index]
+        where = f"{self.path} (frame {index})"
+        d = int(snap.configuration.dimensions)
+        log = snap.log
+        box, h, centre = read_box(snap.configuration.box, d, log, where)
+        pos = np.asarray(snap.particles.position, dtype=np.float64)
+        image = np.asarray(snap.particles.image, dtype=np.float64)
+        pos = pos + image @ h.T + centre
+        n = pos.shape[0]
+        diameter = np.asarray(snap.particles.diameter, dtype=np.float64)
+        radii = np.asarray(log["particles/cfntool_radius"], dtype=np.float64) if "particles/cfntool_radius" in log \
+            else diameter / 2
+        names = list(snap.particles.types)
+        typeid = np.asarray(snap.particles.typeid, dtype=np.int64)
+        if names and all(t.lstrip("-").isdigit() for t in names):
+            types = np.array([int(t) for t in names], dtype=np.int32)[typeid] if n else np.zeros(0, np.int32)
+        else:
+            types = typeid.astype(np.int32)
+        ids = np.asarray(log["particles/cfntool_id"], dtype=np.int64) if "particles/cfntool_id" in log else None
+        vel = np.asarray(snap.particles.velocity, dtype=np.float64)[:, :d]
+        forces = np.asarray(log["particles/cfntool_force"], dtype=np.float64) if "particles/cfntool_force" in log \
+            else None
+        scalar = {k[len("cfntool/obs/"):]: float(np.asarray(v).ravel()[0]) for k, v in log.items()
+                  if k.startswith("cfntool/obs/")}
+
+        def number(key: str) -> float:
+            return float(np.asarray(log[key]).ravel()[0]) if key in log else float("nan")
+
+        return Frame(positions=pos[:, :d], radii=radii, box=box, ids=ids, types=types,
+                     velocities=vel if np.any(vel) else None, forces=forces,
+                     contacts=self._contacts(snap, d, where), time=number("cfntool/time"),
+                     step=int(snap.configuration.step), strain=number("cfntool/strain"), observables=scalar,
+                     source=where)
+
+    @staticmethod
+    def _contacts(snap: Any, d: int, where: str) -> Contacts | None:
+        bonds = snap.bonds
+        names = [t.lower() for t in bonds.types]
+        if not names or any(t not in _STATE_OF for t in names):
+            return None
+        codes = np.array([_STATE_OF[t] for t in names], dtype=np.int8)
+        group = np.asarray(bonds.group, dtype=np.int64).reshape(-1, 2)
+        state = codes[np.asarray(bonds.typeid, dtype=np.int64)] if group.shape[0] else np.zeros(0, np.int8)
+        lo, hi = group.min(axis=1), group.max(axis=1)
+        order = np.lexsort((hi, lo))
+        pairs = np.stack([lo, hi], axis=1)[order]
+        fn = snap.log.get("bonds/force_normal")
+        ft = snap.log.get("bonds/force_tangential")
+        if fn is None:
+            return Contacts(pairs, state[order], dimension=d, source=where)
+        fn = np.asarray(fn, dtype=np.float64).reshape(-1)[order]
+        ft = np.zeros((fn.size, d)) if ft is None else np.asarray(ft, dtype=np.float64).reshape(fn.size, -1)[order]
+        flip = (group[:, 0] > group[:, 1])[order]
+        ft[flip] *= -1.0  # stored on the bond's first particle
+        return Contacts(pairs, state[order], fn, ft, dimension=d, source=where)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_file"] = None
+        state["_pid"] = -1
+        return state
+
+
+def sniff_gsd(path: str) -> bool:
+    """GSD files start with the magic number 0x65DF65DF65DF65DF."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(8) == bytes.fromhex("df65df65df65df65")
+    except OSError:
+        return False
+
+
+def open_gsd(path: str, **_: Any) -> GSDTrajectory:
+    return GSDTrajectory(path)
+
+
+# -- writing ----------------------------------------------------------------------------------
+def _snapshot(frame: Frame, metadata: Mapping[str, Any]) -> Any:
+    import gsd.hoomd
+
+    d = frame.dimension
+    hbox, centre = hoomd_box(frame.box)
+    h = _lattice(*hbox[:3], hbox[3] * hbox[1], hbox[4] * hbox[2], hbox[5] * hbox[2])
+    pos = np.zeros((frame.n, 3))
+    pos[:, :d] = frame.positions
+    rel = pos - centre
+    frac = np.linalg.solve(h, rel.T).T
+    image = np.floor(frac + 0.5)
+    image[:, [axis for axis in range(3) if axis >= d or not frame.box.periodic[axis]]] = 0.0
+    wrapped = rel - image @ h.T
+    snap = gsd.hoomd.Frame()
+    snap.configuration.step = max(int(frame.step), 0)
+    snap.configuration.dimensions = d
+    snap.configuration.box = hbox
+    snap.particles.N = frame.n
+    snap.particles.position = wrapped.astype(np.float32)
+    snap.particles.image = image.astype(np.int32)
+    snap.particles.diameter = (2.0 * frame.radii).astype(np.float32)
+    types, typeid = np.unique(frame.types, return_inverse=True)
+    snap.particles.types = [str(int(t)) for t in types] or ["0"]
+    snap.particles.typeid = typeid.astype(np.uint32)
+    if frame.velocities is not None:
+        vel = np.zeros((frame.n, 3))
+        vel[:, :d] = frame.velocities
+        snap.particles.velocity = vel.astype(np.float32)
+    log: dict[str, Any] = {
+        "particles/cfntool_id": frame.ids.astype(np.int64),
+        "particles/cfntool_radius": frame.radii.astype(np.float64),
+        "cfntool/origin": np.asarray(frame.box.origin, dtype=np.float64),
+        "cfntool/box": np.array(hbox[:3] + [hbox[3] * hbox[1], hbox[4] * hbox[2], hbox[5] * hbox[2]]),
+        "cfntool/periodic": np.asarray(frame.box.periodic, dtype=np.uint8),
+        "cfntool/time": np.array([frame.time]),
+        "cfntool/strain": np.array([frame.strain]),
+    }
+    if frame.forces is not None:
+        log["particles/cfntool_force"] = frame.forces.astype(np.float64)
+    mu = metadata.get("mu")
+    if isinstance(mu, (int, float)) and np.isfinite(mu):
+        log["cfntool/mu"] = np.array([float(mu)])
+    for key, value in frame.observables.items():
+        if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+            log[f"cfntool/obs/{key}"] = np.array([float(value)])
+    c = frame.contacts
+    if c is not None:
+        snap.bonds.N = len(c)
+        snap.bonds.types = list(BOND_TYPES)
+        snap.bonds.typeid = (c.state.astype(np.int64) - 1).astype(np.uint32)
+        snap.bonds.group = c.pairs.astype(np.uint32).reshape(-1, 2)
+        if c.has_forces:
+            log["bonds/force_normal"] = c.normal_force.astype(np.float64)
+            log["bonds/force_tangential"] = c.tangential_force.astype(np.float64)
+    snap.log = log
+    return snap
+
+
+def write_gsd(frames: Iterable[Frame], path: str | os.PathLike, metadata: Mapping[str, Any] | None = None,
+              **_: Any) -> None:
+    """Write frames (streamed, one in memory) to a GSD file atomically (temp file, then rename)."""
+    import gsd.hoomd
+
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=target.parent if str(target.parent) else ".", prefix=f".{target.name}.",
+                               suffix=".tmp")
+    os.close(fd)
+    try:
+        with gsd.hoomd.open(tmp, "w") as f:
+            for frame in frames:
+                f.append(_snapshot(frame, metadata or {}))
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@hookimpl
+def cfntool_register_readers(registry) -> None:
+    registry.add_reader(ReaderSpec(name="gsd", open=open_gsd, patterns=("*.gsd",), sniff=sniff_gsd,
+                                   description="HOOMD-blue GSD (particles, box, contacts as bonds)"))
+
+
+@hookimpl
+def cfntool_register_writers(registry) -> None:
+    registry.add_writer(WriterSpec(name="gsd", write=write_gsd, patterns=("*.gsd",),
+                                   description="HOOMD-blue GSD: contacts as bonds typed by state (for OVITO)"))

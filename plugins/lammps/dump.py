@@ -117,13 +117,15 @@ def real_box(bounds: np.ndarray, triclinic: bool) -> tuple[np.ndarray, np.ndarra
     return np.array([xlo, ylo, zlo]), np.array([xhi, yhi, zhi]), np.array([xy, xz, yz])
 
 
-def unwrapped_offsets(boxes: np.ndarray, triclinic: np.ndarray) -> np.ndarray:
+def unwrapped_offsets(boxes: np.ndarray, triclinic: np.ndarray) -> tuple[np.ndarray, list[int]]:
     """The xy tilt of every frame made continuous across box flips (xy jumps by a multiple of Lx).
 
     Between consecutive frames the tilt is shifted by the multiple of Lx that brings it closest
-    to the previous (unwrapped) value, so frames must be less than Lx/2 of shear offset apart.
+    to the previous (unwrapped) value, which is right while frames are less than Lx/2 of shear
+    offset apart. Returns the offsets and the frames whose change exceeds Lx/3 (ambiguous).
     """
     out = np.full(boxes.shape[0], np.nan)
+    ambiguous: list[int] = []
     shift, prev = 0.0, None
     for k in range(boxes.shape[0]):
         if not triclinic[k]:
@@ -137,9 +139,11 @@ def unwrapped_offsets(boxes: np.ndarray, triclinic: np.ndarray) -> np.ndarray:
             jump = np.round((value - prev) / lx) * lx
             shift -= jump
             value -= jump
+            if abs(value - prev) > lx / 3:
+                ambiguous.append(k)
         out[k] = value
         prev = value
-    return out
+    return out, ambiguous
 
 
 class _Plan:
@@ -204,7 +208,13 @@ class LammpsDump(Trajectory):
         if dimension not in (None, 2, 3, "2", "3"):
             raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
         a = self._dump.index.arrays
-        self._offsets = unwrapped_offsets(a["box"], a["triclinic"])
+        self._offsets, ambiguous = unwrapped_offsets(a["box"], a["triclinic"])
+        if ambiguous:
+            k = ambiguous[0]
+            warnings.warn(f"{self._dump.where(k)}: the xy tilt changed by more than Lx/3 since the previous frame; "
+                          "the strain is unwrapped across box flips assuming less than Lx/2 of shear offset "
+                          "between frames, so it may be off by a multiple of Lx/Ly: dump more often for a "
+                          f"reliable strain ({len(ambiguous)} such frame(s))", DumpWarning, stacklevel=2)
         self.dimension = self._decide_dimension(None if dimension is None else int(dimension))
         self._plans: dict[int, _Plan] = {}
         first = self._dump.layout(0)

@@ -230,6 +230,9 @@ def scan(chunks: Iterable[bytes], path: str) -> TextIndex:
         nrows = win.count_lines(h.data_offset, end)
         if nxt >= 0 and nxt > h.data_offset and win.buf[nxt - 1 - win.base] != 10:
             raise FrameError(f"{where}, line {h.data_line + nrows - 1}: 'ITEM:' in the middle of a line")
+        if nxt < 0 and end > h.data_offset and win.buf[end - 1 - win.base] != 10:
+            truncated = f"{where}, line {h.data_line + nrows - 1}: file ends in the middle of a line"
+            break
         if nrows != h.count:
             if nxt < 0 and nrows < h.count:
                 truncated = (f"{where}, line {h.data_line + nrows}: file ends after {nrows} of the "

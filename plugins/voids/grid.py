@@ -232,17 +232,29 @@ def _overlap_cells(
     if rel.shape[0] == 0:
         return np.zeros(0, np.int64)
     span = (hi - lo).max(axis=0) + 1
-    offsets = np.stack(np.meshgrid(*[np.arange(s) for s in span], indexing="ij"), axis=-1).reshape(-1, len(span))
-    step = max(1, _CHUNK // offsets.shape[0])
-    out = []
-    for start in range(0, rel.shape[0], step):
-        sl = slice(start, start + step)
-        cand = lo[sl, None, :] + offsets[None, :, :]  # (P, M, d)
-        x = rel[sl, None, :]
-        gap = np.maximum(np.maximum(cand * h - x, x - (cand + 1) * h), 0.0)
-        hit = np.all(cand <= hi[sl, None, :], axis=2) & (np.einsum("pmd,pmd->pm", gap, gap) < r[sl, None] ** 2)
-        out.append(np.ravel_multi_index(tuple(cand[hit].T), shape))
+    step = max(1, _CHUNK // int(np.prod(span)))
+    out = [_disc_hits(rel[k : k + step], r[k : k + step], lo[k : k + step], hi[k : k + step], span, h, shape)
+           for k in range(0, rel.shape[0], step)]
     return np.concatenate(out)
+
+
+def _disc_hits(
+    rel: np.ndarray, r: np.ndarray, lo: np.ndarray, hi: np.ndarray, span: np.ndarray, h: np.ndarray,
+    shape: tuple[int, ...],
+) -> np.ndarray:
+    """Flat indices of the cells lo + offset (offset < span per axis, cell <= hi) closer than r
+    to each point. The squared distance to a box is a sum over axes, so it is built axis by
+    axis on (P, span_0, ..., span_b) arrays."""
+    d = rel.shape[1]
+    dist2 = np.zeros(rel.shape[0])
+    for b in range(d):
+        k = lo[:, b, None] + np.arange(span[b])  # (P, span_b) candidate cell indices along b
+        x = rel[:, b, None]
+        gap = np.maximum(np.maximum(k * h[b] - x, x - (k + 1) * h[b]), 0.0)
+        gap2 = np.where(k <= hi[:, b, None], gap * gap, np.inf)
+        dist2 = dist2[..., None] + gap2.reshape((-1,) + (1,) * b + (span[b],))
+    hit = np.nonzero(dist2 < (r * r).reshape((-1,) + (1,) * d))
+    return np.ravel_multi_index(tuple(lo[hit[0], b] + hit[b + 1] for b in range(d)), shape)
 
 
 def _domains(empty: np.ndarray, box: Box, h: np.ndarray, full: bool) -> tuple[np.ndarray, np.ndarray]:

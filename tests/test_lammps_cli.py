@@ -1,0 +1,63 @@
+"""The CLI on the LAMMPS fixture: analyze with dump local contacts, convert to H5MD and GSD."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cfntool.cli import cli
+from cfntool.plugins import get_host
+
+FIX = Path(__file__).parent / "fixtures" / "lammps" / "2d"
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("CFNTOOL_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
+
+
+@pytest.fixture()
+def run():
+    from cfntool.cli import _load_command_modules
+
+    _load_command_modules()
+
+    def invoke(*args: str):
+        result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+        assert result.exit_code == 0, result.output
+        return result
+
+    return invoke
+
+
+def test_analyze_edges_on_the_fixture(tmp_path, run):
+    shutil.copy(FIX / "shear.lammpstrj", tmp_path / "dump.lammpstrj")
+    shutil.copy(FIX / "shear.local", tmp_path / "contacts.local")
+    run("analyze", str(tmp_path / "dump.lammpstrj"), "--contacts", str(tmp_path / "contacts.local"), "--mu", "1",
+        "--metric", "edges", "--out", str(tmp_path / "out"), "--quiet")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["n_frames"] == 7
+    edges = summary["metrics"]["edges"]
+    k = edges["frictional"]["mean_coordination"]["mean"]
+    assert 3.0 < k < 4.0  # 2 * ~340 contacts / 200 discs
+
+
+@pytest.mark.parametrize("suffix", [".h5md", ".gsd"])
+def test_convert_round_trips(tmp_path, run, suffix):
+    from cfntool_plugins.lammps import open_lammps
+
+    out = tmp_path / f"t{suffix}"
+    run("convert", str(FIX / "shear.lammpstrj"), str(out), "--mu", "0.5", "--quiet")
+    back = get_host().registry.resolve_reader(str(out)).open(str(out))
+    ref = open_lammps(str(FIX / "shear.lammpstrj"), mu=0.5)
+    assert len(back) == len(ref)
+    for a, b in zip(ref, back):
+        assert a.box == b.box and a.step == b.step
+        assert np.array_equal(a.ids, b.ids) and np.array_equal(a.radii, b.radii)
+        assert a.contacts == b.contacts
+        assert np.abs(a.positions - b.positions).max() < (1e-5 if suffix == ".gsd" else 1e-12)

@@ -12,3 +12,4 @@ def register_host_commands(cli: click.Group) -> None:
     from .demo import demo
 
     cli.add_command(demo)
+    from .output.commands import register as register_output; register_output(cli)  # noqa: E702, I001

@@ -1,0 +1,155 @@
+"""One frame made ready for drawing: contacts completed, metrics run, geometry built.
+
+Every inspection output (``vtk``, ``export``, ``snapshot``) goes through :class:`SceneBuilder`,
+so they all draw the same cell, the same half-segments and the same arrays.
+
+Time axis of a series (:func:`choose_time`): the strain when every frame has a finite strain
+and the strains strictly increase; else the time under the same rule; else the frame index.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..analysis import FrameOptions, analyze_frame, plan, prepare_frame
+from ..frame import Frame, FrameError, check_layer
+from .geometry import (
+    Block,
+    Segments,
+    box_outline,
+    contact_block,
+    contact_segments,
+    layer_degrees,
+    particle_block,
+    void_block,
+    wrap_into_cell,
+)
+
+if TYPE_CHECKING:
+    from ..registry import Registry
+
+#: metrics the inspection outputs know how to draw
+DRAWABLE_METRICS = ("geodesic", "voids")
+
+
+@dataclass(frozen=True)
+class Stamp:
+    """Where a frame sits in its trajectory."""
+
+    index: int
+    step: int
+    time: float
+    strain: float
+
+
+@dataclass
+class Scene:
+    """A prepared frame and everything drawn from it."""
+
+    frame: Frame
+    stamp: Stamp
+    centres: np.ndarray
+    segments: Segments
+    degrees: dict[str, np.ndarray]
+    mu: float | None
+    counts: dict[str, np.ndarray] = field(default_factory=dict)
+    grids: dict[str, Any] = field(default_factory=dict)
+
+    def blocks(self) -> dict[str, Block]:
+        """particles, contacts, box and one voids_<layer> block per void grid, in that order."""
+        out = {
+            "particles": particle_block(self.frame, self.centres, self.degrees, self.counts),
+            "contacts": contact_block(self.frame, self.segments, self.mu),
+            "box": box_outline(self.frame.box),
+        }
+        for layer, grid in self.grids.items():
+            out[f"voids_{layer}"] = void_block(grid, self.frame.box)
+        return out
+
+
+class SceneBuilder:
+    """Builds a :class:`Scene` per frame for the given layers and drawable metrics.
+
+    ``metric_options`` are ``{metric: {option: value}}`` as in ``cfntool analyze --option``;
+    ``frame_options`` complete the frames (contacts from geometry, sliding re-classification).
+    """
+
+    def __init__(
+        self,
+        layers: Sequence[str],
+        *,
+        mu: float | None = None,
+        metrics: Sequence[str] = (),
+        metric_options: Mapping[str, Mapping[str, Any]] | None = None,
+        registry: Registry | None = None,
+        frame_options: FrameOptions | None = None,
+    ) -> None:
+        self.layers = tuple(check_layer(layer) for layer in layers)
+        if not self.layers:
+            raise ValueError("give at least one layer")
+        unknown = sorted(set(metrics) - set(DRAWABLE_METRICS))
+        if unknown:
+            raise ValueError(f"cannot draw metric(s) {', '.join(unknown)}; drawable: {', '.join(DRAWABLE_METRICS)}")
+        options = dict(metric_options or {})
+        stray = sorted(set(options) - set(metrics))
+        if stray:
+            raise ValueError(f"options given for metric(s) not requested: {', '.join(stray)}")
+        self.mu = mu
+        self.frame_options = frame_options or FrameOptions()
+        self.geodesic = self.voids = None
+        if metrics and registry is None:
+            from ..plugins import get_host
+
+            registry = get_host().registry
+        if "geodesic" in metrics:
+            self.geodesic = plan(registry, ["geodesic"], self.layers, {"geodesic": options.get("geodesic", {})})
+        if "voids" in metrics:
+            (self.voids,) = plan(registry, ["voids"], self.layers, {"voids": options.get("voids", {})})
+            if not callable(getattr(self.voids.metric, "grid", None)):
+                raise ValueError("the registered 'voids' metric has no grid(frame, layer) method to draw")
+
+    def build(self, frame: Frame, index: int) -> Scene:
+        frame = prepare_frame(frame, self.frame_options)
+        if frame.contacts is None:
+            raise FrameError(
+                f"{frame.source or f'frame {index}'}: no contacts to draw; give a contacts file (--contacts) "
+                "or derive them from geometry (--contact-tol TOL)"
+            )
+        centres = wrap_into_cell(frame.positions, frame.box)
+        segments = contact_segments(centres, frame.contacts.pairs, frame.box)
+        scene = Scene(frame, Stamp(index, frame.step, frame.time, frame.strain), centres, segments,
+                      layer_degrees(frame, self.layers), self.mu)
+        if self.geodesic is not None:
+            result = analyze_frame(frame, index, self.geodesic, FrameOptions(), keep_fields=True)
+            for (_, layer), fields in result.fields.items():
+                if "counts" not in fields:
+                    raise FrameError(f"{frame.source}: the geodesic metric returned no per-particle 'counts'")
+                counts = np.asarray(fields["counts"])
+                scene.counts[layer] = counts.astype(np.float64 if counts.dtype.kind == "f" else np.int64)
+        if self.voids is not None:
+            for layer in self.voids.layers:
+                scene.grids[layer] = self.voids.metric.grid(frame, layer)
+        return scene
+
+
+def choose_time(stamps: Sequence[Stamp]) -> tuple[str, np.ndarray]:
+    """("strain" | "time" | "frame", values) for a series (rule in the module docstring)."""
+    for name in ("strain", "time"):
+        values = np.array([getattr(s, name) for s in stamps], dtype=np.float64)
+        if values.size and np.all(np.isfinite(values)) and np.all(np.diff(values) > 0):
+            return name, values
+    return "frame", np.array([s.index for s in stamps], dtype=np.float64)
+
+
+def metadata_mu(metadata: Mapping[str, Any]) -> float | None:
+    """The friction coefficient recorded in trajectory metadata, if it is a finite number."""
+    try:
+        mu = float(metadata["mu"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return mu if math.isfinite(mu) else None

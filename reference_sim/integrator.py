@@ -15,13 +15,13 @@ from numba import njit
 
 from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_STATIC, loads, relative_surface_velocity, update_pairs
 from .resistance import assemble
-from .solver import factorize, pcg
+from .solver import drop_small, factorize, pcg
 from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
 
 # float parameters (prm)
 (P_LX, P_LY, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
- P_RLIST, P_MAXOV, P_JAM, P_STALL, P_AREA) = range(20)
-N_PRM = 20
+ P_RLIST, P_MAXOV, P_JAM, P_STALL, P_AREA, P_DROP, P_FCOST) = range(22)
+N_PRM = 22
 # integer parameters (iprm)
 I_CONTROL, I_MAXIT, I_REFIT, I_STALLN = range(4)
 N_IPRM = 4
@@ -30,8 +30,8 @@ N_IPRM = 4
  V_OVERLAP) = range(10)
 N_SV = 10
 # integer state (iv)
-I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE = range(7)
-N_IV = 7
+I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE, I_SINCE_F, I_ITS_SINCE_F = range(9)
+N_IV = 9
 
 # status codes
 ST_OUTPUT, ST_REBUILD, ST_CHUNK, ST_JAMMED, ST_STALLED, ST_NONFINITE, ST_OVERLAP, ST_SOLVER, ST_NOTSPD = range(9)
@@ -40,7 +40,7 @@ ST_OUTPUT, ST_REBUILD, ST_CHUNK, ST_JAMMED, ST_STALLED, ST_NONFINITE, ST_OVERLAP
 @njit(cache=True)
 def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, diag, off, fl, qp, qi,
                      perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
-                     r, z, p, ap, work, b2, prm, iprm, sv, iv):
+                     pcolptr, prow, pval, r, z, p, ap, work, b2, prm, iprm, sv, iv):
     """Assemble and solve at the current configuration; sets sv[V_GAMMA] and the non-affine velocities.
 
     Rate control: qp <- R^{-1}(gamma F_P + F_I) (one right-hand side). Stress control: qp <- R^{-1} F_P at unit
@@ -70,15 +70,22 @@ def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring
             if not factorize(n, perm, diag, off, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr,
                              lrow, lval, dinv):
                 return ST_NOTSPD
+            drop_small(n, colptr, lrow, lval, dinv, prm[P_DROP], pcolptr, prow, pval)
             iv[I_REFACTOR] = 0
             iv[I_NFACTOR] += 1
-        its = pcg(diag, pi, pj, off, mode, perm, colptr, lrow, lval, dinv, b, x, prm[P_TOL], iprm[I_MAXIT],
+            iv[I_SINCE_F] = 0
+            iv[I_ITS_SINCE_F] = 0
+        its = pcg(diag, pi, pj, off, mode, perm, pcolptr, prow, pval, dinv, b, x, prm[P_TOL], iprm[I_MAXIT],
                   r[:nrhs], z[:nrhs], p[:nrhs], ap[:nrhs], work[:nrhs])
         iv[I_NSOLVE] += 1
         if its >= 0:
             iv[I_LASTIT] = its
             iv[I_TOTIT] += its
-            if its > iprm[I_REFIT]:
+            iv[I_SINCE_F] += 1
+            iv[I_ITS_SINCE_F] += its
+            # refactorise when this solve cost more than the running average per solve since the last
+            # factorisation, the factorisation itself counted as P_FCOST iterations (or past the hard cap)
+            if its > iprm[I_REFIT] or its * iv[I_SINCE_F] > prm[P_FCOST] + iv[I_ITS_SINCE_F]:
                 iv[I_REFACTOR] = 1
             break
         iv[I_REFACTOR] = 1
@@ -110,7 +117,7 @@ def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring
 def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc, mode, frep, fspring, disp,
               diag, off, fl, qp, qi, vel, omega,
               perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
-              r, z, p, ap, work, b2, prm, iprm, sv, iv, strain_stop, max_steps):
+              pcolptr, prow, pval, r, z, p, ap, work, b2, prm, iprm, sv, iv, strain_stop, max_steps):
     """Advance until the strain reaches ``strain_stop`` (ST_OUTPUT) or another status; at most ``max_steps``."""
     n = radii.shape[0]
     lx = prm[P_LX]
@@ -122,7 +129,7 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
             return ST_OUTPUT
         st = solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, diag, off, fl, qp, qi,
                               perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
-                              r, z, p, ap, work, b2, prm, iprm, sv, iv)
+                              pcolptr, prow, pval, r, z, p, ap, work, b2, prm, iprm, sv, iv)
         if st != ST_OUTPUT:
             return st
         g = sv[V_GAMMA]

@@ -232,6 +232,7 @@ class Simulation:
         prm[itg.P_TARGET], prm[itg.P_TOL], prm[itg.P_SKIN] = p.target, p.solver_tol, p.skin
         prm[itg.P_RLIST], prm[itg.P_MAXOV], prm[itg.P_JAM] = self._rlist, p.max_overlap, p.jam_rate
         prm[itg.P_STALL], prm[itg.P_AREA] = p.stall_strain_per_step, self.lx * self.ly
+        prm[itg.P_DROP], prm[itg.P_FCOST] = p.precond_drop, p.factor_cost
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0
         iprm[itg.I_MAXIT], iprm[itg.I_REFIT], iprm[itg.I_STALLN] = p.solver_max_iter, p.refactor_iter, p.stall_steps
@@ -253,7 +254,8 @@ class Simulation:
                              self.hh, self.kimg, self.state, self.xi, self.wrel, self.pc, self.mode, self.frep,
                              self.fspring, self.disp, self.diag, self.off, fl, self.qp, self.qi, self.vel,
                              self.omega, c.perm, c.arow_ptr, c.arow_col, c.arow_pair, c.arow_trans, c.parent,
-                             c.colptr, c.lrow, c.lval, c.dinv, r, z, p, ap, work, b2, prm, iprm, self.sv,
+                             c.colptr, c.lrow, c.lval, c.dinv, c.pcolptr, c.prow, c.pval, r, z, p, ap, work, b2,
+                             prm, iprm, self.sv,
                              self.iv, float(strain_stop), int(max_steps))
 
     def _raise(self, status: int) -> None:
@@ -460,7 +462,8 @@ class Simulation:
     # ---------------------------------------------------------------------------------------------- checkpoints
     _ARRAYS = ("radii", "pos", "angle", "vel", "omega", "disp", "qp", "qi", "sv", "iv", "pi", "pj", "sc", "nvec",
                "rr", "hh", "kimg", "state", "xi", "wrel", "pc", "mode", "frep", "fspring", "diag", "off")
-    _CHOL = ("perm", "arow_ptr", "arow_col", "arow_pair", "arow_trans", "parent", "colptr", "lrow", "lval", "dinv")
+    _CHOL = ("perm", "arow_ptr", "arow_col", "arow_pair", "arow_trans", "parent", "colptr", "lrow", "lval", "dinv",
+             "pcolptr", "prow", "pval")
 
     def save_checkpoint(self, path: str | os.PathLike[str]) -> None:
         """Everything needed to resume bit-for-bit, as one .npz written atomically (temp file + os.replace)."""

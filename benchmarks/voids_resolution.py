@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import itertools
 import platform
 import subprocess
 import sys
@@ -32,13 +33,14 @@ from cfntool.atomic import write_text
 from cfntool.contacts import find_contacts
 from cfntool.network import degrees
 from cfntool.stats import summarize
-from cfntool.synthetic import disc_packing
+from cfntool.synthetic import bidisperse_radii, disc_packing, relax
 from cfntool_plugins.voids import Voids, void_grid
 
 CELLS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
 FINE = (1.0, 0.5, 0.25, 0.125, 0.0625)
 NONSLIDING_FRACTIONS = (0.05, 0.15, 0.3, 0.6)
 CONTACT_TOL = 0.02
+PHI_3D = 0.55
 
 
 def packings(n: int, phi: float, frames: int) -> list[tuple[np.ndarray, np.ndarray, Box, np.ndarray]]:
@@ -144,21 +146,35 @@ def fine_rows(frame: Frame, layer: str) -> list[tuple[float, str, float, int, fl
     return out
 
 
+def sphere_packing(n: int, phi: float, seed: int, shear_offset: float) -> tuple[np.ndarray, np.ndarray, Box]:
+    """Bidisperse spheres (radii 1, 1.4) at volume fraction ``phi`` in a sheared cube, overlaps relaxed."""
+    radii = bidisperse_radii(n)
+    side = float((4.0 / 3.0 * np.pi * np.sum(radii**3) / phi) ** (1.0 / 3.0))
+    box = Box.lees_edwards([side] * 3, shear_offset)
+    positions = relax(np.random.default_rng(seed).random((n, 3)) * side, radii, box, iterations=100)
+    return positions, radii, box
+
+
 def timing_rows(sizes: Sequence[int], phi: float) -> list[tuple]:
     out = []
-    for n in sizes:
-        positions, radii, box = disc_packing(n, phi, 7, shear_offset=0.37 * np.sqrt(n))
+    for d, n in itertools.product((2, 3), sizes):
+        if d == 2:
+            positions, radii, box = disc_packing(n, phi, 7, shear_offset=0.37 * np.sqrt(n))
+        else:
+            positions, radii, box = sphere_packing(n, PHI_3D, 7, shear_offset=0.37 * n ** (1 / 3))
         pairs = find_contacts(positions, radii, box, CONTACT_TOL)
         state = np.where(np.random.default_rng(7).random(len(pairs)) < 0.3, ContactState.NONSLIDING,
                          ContactState.SLIDING).astype(np.int8)
         frame = Frame(positions, radii, box, contacts=Contacts(pairs, state))
         repeat = max(1, 20000 // n)
         base = per_frame_cost(lambda p=positions, r=radii, b=box: find_contacts(p, r, b, CONTACT_TOL), repeat)
-        for rule, cell, conn in (("center", 4.0, 4), ("center", 4.0, 8), ("overlap", 4.0, 4), ("overlap", 1.0, 4)):
+        face, full = (4, 8) if d == 2 else (6, 26)
+        for rule, cell, conn in (("center", 4.0, face), ("center", 4.0, full), ("overlap", 4.0, face),
+                                 ("overlap", 1.0, face)):
             metric = Voids(cell=cell, rule=rule, connectivity=conn)
             cost = per_frame_cost(lambda m=metric, f=frame: m.compute(f, "nonsliding"), repeat)
             shape = "x".join(map(str, metric.grid(frame, "nonsliding").shape))
-            out.append((n, rule, cell, conn, shape, cost, base, cost / base))
+            out.append((f"{d}D", n, rule, cell, conn, shape, cost, base, cost / base))
     return out
 
 
@@ -248,12 +264,13 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     sizes = [int(s) for s in args.timing_n.split(",") if s.strip()]
     timing = timing_rows(sizes, args.phi)
-    text = table(["N", "rule", "cell", "connectivity", "grid", "voids ms/frame", "find_contacts ms", "ratio"],
-                 [(n, rule, f"{cell:g}", conn, shape, f"{cost:.2f}", f"{base:.2f}", f"{ratio:.2f}")
-                  for n, rule, cell, conn, shape, cost, base, ratio in timing])
+    text = table(["dim", "N", "rule", "cell", "connectivity", "grid", "voids ms/frame", "find_contacts ms", "ratio"],
+                 [(dim, n, rule, f"{cell:g}", conn, shape, f"{cost:.2f}", f"{base:.2f}", f"{ratio:.2f}")
+                  for dim, n, rule, cell, conn, shape, cost, base, ratio in timing])
     print(text)
     md += ["## Cost per frame", "",
-           "`Voids.compute` on one frame (p_nonsliding = 0.3, Lees-Edwards offset), best of 3; baseline: "
+           f"`Voids.compute` on one frame (2D: phi = {args.phi}; 3D: relaxed spheres at phi = {PHI_3D}; "
+           "Lees-Edwards offset; contacts non-sliding with probability 0.3), best of 3; baseline: "
            f"`find_contacts(tol={CONTACT_TOL})` on the same frame in the same run.", "", text, ""]
     write_text(args.out, "\n".join(md))
     print(f"wrote {args.out}")

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cfntool_plugins.voids import Voids, void_grid
 
 from cfntool import Box, Contacts, ContactState, Frame
 from cfntool.contacts import contacts_from_geometry
 from cfntool.plugins import get_host
+from cfntool_plugins.voids import Voids, void_grid
 
 
 def frame_from_mask(occupied: np.ndarray, lengths, periodic=True, tilt=None) -> Frame:

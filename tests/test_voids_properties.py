@@ -6,12 +6,12 @@ import itertools
 
 import networkx as nx
 import numpy as np
-from cfntool_plugins.voids import void_grid
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_voids import frame_from_mask
 
 from cfntool import Box, Contacts, ContactState, Frame
+from cfntool_plugins.voids import void_grid
 
 
 def reference_partition(empty: np.ndarray, box: Box, full: bool) -> np.ndarray:

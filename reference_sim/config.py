@@ -200,5 +200,5 @@ def write_lfdem_config(cfg: Configuration, path: str | os.PathLike[str]) -> None
     head = [int(is_small.sum()), int((~is_small).sum()), repr(vf1 + vf2), repr(cfg.lx), 0, repr(cfg.ly),
             repr(vf1), repr(vf2), repr(cfg.shear_offset), 0]
     out = ["# np1 np2 vf lx ly lz vf1 vf2 dispx dispy", "# " + " ".join(str(v) for v in head)]
-    out += [f"{x!r} 0 {y!r} {a!r}" for (x, y), a in zip(cfg.positions, cfg.radii, strict=True)]
+    out += [f"{float(x)!r} 0 {float(y)!r} {float(a)!r}" for (x, y), a in zip(cfg.positions, cfg.radii, strict=True)]
     Path(path).write_text("\n".join(out) + "\n")

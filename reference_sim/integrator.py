@@ -158,10 +158,10 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
         wmax = relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
         vmax = max(umax, wmax)
         dt = prm[P_DISP] / vmax if vmax > 0.0 else math.inf
-        if g * dt > prm[P_DISP]:
-            dt = prm[P_DISP] / g
+        if abs(g) * dt > prm[P_DISP]:
+            dt = prm[P_DISP] / abs(g)
         landed = False
-        if g * dt >= strain_stop - sv[V_STRAIN]:
+        if g > 0.0 and g * dt >= strain_stop - sv[V_STRAIN]:
             dt = (strain_stop - sv[V_STRAIN]) / g
             landed = True
         if not math.isfinite(dt):

@@ -42,9 +42,9 @@ class Params:
     precond_drop: float = 1e-3  # preconditioner drops L blocks with |L_kk^-1 L_kj| below this
     skin: float = 0.4  # neighbour-list skin (units of a)
     max_overlap: float = 0.5  # blow-up guard: an overlap a_i + a_j - r above this (units of a) stops the run
-    jam_rate: float = 0.0  # stress control: shear rate <= jam_rate stops the run with JammedError
-    stall_steps: int = 20000  # stress control: this many consecutive steps with strain/step below
-    stall_strain_per_step: float = 1e-9  # ... this value stop the run with JammedError
+    jam_rate: float | None = None  # stress control: if set, a shear rate <= jam_rate stops the run at once
+    stall_steps: int = 20000  # this many consecutive steps with a strain increment below
+    stall_strain_per_step: float = 1e-9  # ... this value (zero or negative rates included) raise JammedError
 
     def __post_init__(self) -> None:
         if self.control not in _CONTROLS:

@@ -230,7 +230,8 @@ class Simulation:
         prm[itg.P_KN], prm[itg.P_KT], prm[itg.P_MUS], prm[itg.P_MUD] = self.kn, self.kt, p.mu, p.mu_d
         prm[itg.P_TC], prm[itg.P_SD], prm[itg.P_DISP] = p.contact_relaxation_time, p.sd_coeff, p.disp_max
         prm[itg.P_TARGET], prm[itg.P_TOL], prm[itg.P_SKIN] = p.target, p.solver_tol, p.skin
-        prm[itg.P_RLIST], prm[itg.P_MAXOV], prm[itg.P_JAM] = self._rlist, p.max_overlap, p.jam_rate
+        prm[itg.P_RLIST], prm[itg.P_MAXOV] = self._rlist, p.max_overlap
+        prm[itg.P_JAM] = -math.inf if p.jam_rate is None else p.jam_rate
         prm[itg.P_STALL], prm[itg.P_AREA] = p.stall_strain_per_step, self.lx * self.ly
         prm[itg.P_DROP], prm[itg.P_FCOST] = p.precond_drop, p.factor_cost
         iprm = np.zeros(itg.N_IPRM, np.int64)

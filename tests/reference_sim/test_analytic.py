@@ -1,0 +1,177 @@
+"""Two-sphere resistances against Jeffrey-Onishi leading terms, force balance, symmetries, invariances."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+DELTA = 1e-3
+
+
+def two_discs(a1, a2, gap, angle=0.3, box=40.0):
+    from reference_sim import Configuration
+
+    r = (a1 + a2) * (1.0 + gap / 2.0)
+    c = np.array([box / 2, box / 2])
+    n = np.array([math.cos(angle), math.sin(angle)])
+    return Configuration(np.array([c - 0.5 * r * n, c + 0.5 * r * n]), np.array([a1, a2]), box, box), n
+
+
+def sim_of(cfg, **kw):
+    from reference_sim import Params, Simulation
+
+    return Simulation(cfg, Params.preset("lfdem", **kw))
+
+
+def matrix(sim):
+    from reference_sim.resistance import assemble
+
+    n = sim.n
+    diag = np.zeros((n, 3, 3))
+    off = np.zeros((sim.pi.size, 3, 3))
+    assemble(sim.radii, 1.0, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, diag, off)
+    big = np.zeros((3 * n, 3 * n))
+    for k in range(n):
+        big[3 * k:3 * k + 3, 3 * k:3 * k + 3] = diag[k]
+    for p, (i, j) in enumerate(zip(sim.pi, sim.pj, strict=True)):
+        big[3 * i:3 * i + 3, 3 * j:3 * j + 3] = off[p]
+        big[3 * j:3 * j + 3, 3 * i:3 * i + 3] = off[p].T
+    return big
+
+
+@pytest.mark.parametrize("a1,a2", [(1.0, 1.0), (1.0, 1.4), (1.4, 1.0)])
+@pytest.mark.parametrize("gap", [0.002, 0.05, 0.3])
+def test_two_sphere_squeeze_and_shear_resistance(a1, a2, gap):
+    """XA ~ 1/(h + delta), YA/YB/YC ~ log(1/(h + delta)), written here from Jeffrey & Onishi (1984)."""
+    cfg, n = two_discs(a1, a2, gap)
+    sim = sim_of(cfg)
+    big = matrix(sim)
+    lam = a2 / a1
+    c = 1.0 / (gap + DELTA)
+    L = math.log(c)
+    xa11 = a1 * 2 * lam**2 / (1 + lam) ** 3 * c
+    ya11 = a1 * (4 / 15) * lam * (2 + lam + 2 * lam**2) / (1 + lam) ** 3 * L
+    yb11 = (2 / 3) * a1**2 * (-(1 / 5) * lam * (4 + lam) / (1 + lam) ** 2) * L
+    yc11 = (4 / 3) * a1**3 * (2 / 5) * lam / (1 + lam) * L
+    yc12 = (a1 + a2) ** 3 / 6 * (4 / 5) * lam**2 / (1 + lam) ** 4 * L
+    t = np.array([-n[1], n[0]])
+    # squeeze: translation along n of particle 1
+    assert n @ big[0:2, 0:2] @ n == pytest.approx(a1 + xa11, rel=1e-12)
+    assert n @ big[0:2, 3:5] @ n == pytest.approx(-xa11, rel=1e-12)
+    assert n @ big[3:5, 3:5] @ n == pytest.approx(a2 + xa11, rel=1e-12)  # XA22 = XA11
+    # shear: translation along t
+    assert t @ big[0:2, 0:2] @ t == pytest.approx(a1 + ya11, rel=1e-12)
+    assert t @ big[0:2, 3:5] @ t == pytest.approx(-ya11, rel=1e-12)
+    assert n @ big[0:2, 0:2] @ t == pytest.approx(0.0, abs=1e-12)
+    # rotation-translation coupling: torque on 1 from its own tangential motion is YB11 (n x t = 1)
+    assert big[2, 0:2] @ t == pytest.approx(-yb11, rel=1e-12)
+    assert big[2, 2] == pytest.approx((4 / 3) * a1**3 + yc11, rel=1e-12)
+    assert big[2, 5] == pytest.approx(yc12, rel=1e-12)
+    assert np.allclose(big, big.T, atol=1e-12)
+    assert np.linalg.eigvalsh(big).min() > 0
+
+
+def test_two_sphere_relative_approach_speed():
+    """Equal and opposite loads F along n on two unit discs: approach speed 2F/(1 + 2 XA11) exactly."""
+    cfg, n = two_discs(1.0, 1.0, 0.01)
+    sim = sim_of(cfg)
+    big = matrix(sim)
+    f = np.zeros(6)
+    f[0:2] = n
+    f[3:5] = -n
+    u = np.linalg.solve(big, f)
+    xa = 0.25 / (0.01 + DELTA)
+    assert (u[0:2] - u[3:5]) @ n == pytest.approx(2.0 / (1.0 + 2 * xa), rel=1e-12)
+
+
+def _residual_after_step(sim):
+    from reference_sim import integrator as itg
+    from reference_sim.solver import matvec
+
+    mode = sim.mode.copy()  # the step's pair update changes mode; the solve used this one
+    sim._advance(10.0, max_steps=1)
+    r, z, p, ap, work, b2, fl = sim._workspace()
+    q = np.stack([sim.qp, sim.qi]) if sim.params.control == "stress" else sim.qp[None, :].copy()
+    b = b2[: q.shape[0]]
+    rq = np.zeros_like(q)
+    matvec(sim.diag, sim.pi, sim.pj, sim.off, mode, q, rq, np.zeros(q.shape[0], np.bool_))
+    return np.linalg.norm(rq - b, axis=1) / np.linalg.norm(b, axis=1), int(sim.iv[itg.I_LASTIT])
+
+
+@pytest.mark.parametrize("control,target", [("rate", 1.0), ("stress", 10.0)])
+def test_force_balance_residual_within_solver_tolerance(control, target):
+    from reference_sim import random_configuration
+
+    sim = sim_of(random_configuration(150, 0.78, seed=4), control=control, target=target, solver_tol=1e-7)
+    sim.advance_to(0.03)  # some contacts
+    for _ in range(5):
+        res, _ = _residual_after_step(sim)
+        assert np.all(res <= 1e-7 * (1 + 1e-6))
+
+
+def test_pair_forces_sum_to_zero_every_group():
+    from reference_sim import random_configuration
+    from reference_sim.forces import loads
+
+    sim = sim_of(random_configuration(150, 0.79, seed=2), control="stress", target=20.0)
+    sim.advance_to(0.05)
+    assert sim._contact_counts()["total"] > 5
+    fl = np.zeros((4, 3 * sim.n))
+    loads(sim.radii, sim.pos, sim.ly, sim.pi, sim.pj, sim.nvec, sim.rr, sim.kimg, sim.pc, sim.mode, sim.frep,
+          sim.fspring, fl)
+    for g in range(4):
+        f = fl[g].reshape(-1, 3)
+        scale = np.abs(f[:, :2]).max() + 1e-300
+        assert np.abs(f[:, :2].sum(axis=0)).max() <= 1e-12 * scale * sim.n
+
+
+def test_relabelling_the_pair_changes_nothing():
+    """Swapping which particle is 1 (n reversed) gives the same stress and the swapped velocities."""
+    from reference_sim import Configuration
+
+    cfg, _ = two_discs(1.0, 1.4, 0.02, angle=0.7)
+    rev = Configuration(cfg.positions[::-1].copy(), cfg.radii[::-1].copy(), cfg.lx, cfg.ly)
+    a = sim_of(cfg, control="rate", target=1.0).evaluate()
+    b = sim_of(rev, control="rate", target=1.0).evaluate()
+    for k in ("stress", "stress_hydro", "stress_repulsion"):
+        assert np.allclose(a[k], b[k], rtol=1e-12, atol=1e-15)
+    assert np.allclose(a["velocities"][::-1], b["velocities"], rtol=1e-10, atol=1e-12)
+    assert np.allclose(a["angular_velocities"][::-1], b["angular_velocities"], rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("shift", [(3.7, 0.0), (0.0, 11.3), (5.1, -9.4)])
+def test_lees_edwards_translation_invariance(shift):
+    """Translating every particle (wrapping through the sheared boundary) leaves stresses unchanged."""
+    from reference_sim import Configuration, random_configuration
+
+    base = random_configuration(120, 0.76, seed=8)
+    base.shear_offset = 4.2
+    pos = base.positions + np.array(shift)
+    # Lees-Edwards wrap: leaving through the top re-enters at the bottom shifted by -D, and vice versa
+    up = pos[:, 1] >= base.ly
+    down = pos[:, 1] < 0
+    pos[up, 1] -= base.ly
+    pos[up, 0] -= base.shear_offset
+    pos[down, 1] += base.ly
+    pos[down, 0] += base.shear_offset
+    pos[:, 0] %= base.lx
+    moved = Configuration(pos, base.radii, base.lx, base.ly, base.shear_offset)
+    for control, target in (("rate", 1.0), ("stress", 5.0)):
+        a = sim_of(base, control=control, target=target).evaluate()
+        b = sim_of(moved, control=control, target=target).evaluate()
+        assert a["interacting_pairs"] == b["interacting_pairs"]
+        assert b["shear_rate"] == pytest.approx(a["shear_rate"], rel=1e-9)
+        for k in ("stress", "stress_hydro", "stress_repulsion"):
+            assert np.allclose(a[k], b[k], rtol=1e-9, atol=1e-12)
+
+
+def test_box_image_shift_of_the_offset_is_invisible():
+    """D and D + lx describe the same images."""
+    from reference_sim import Configuration, random_configuration
+
+    base = random_configuration(120, 0.76, seed=9)
+    a = sim_of(Configuration(base.positions, base.radii, base.lx, base.ly, 2.5)).evaluate()
+    b = sim_of(Configuration(base.positions, base.radii, base.lx, base.ly, 2.5 + 3 * base.lx)).evaluate()
+    assert np.allclose(a["stress"], b["stress"], rtol=1e-12)

@@ -86,11 +86,15 @@ class _Table:
     def where(self, k: int) -> str:
         return f"{self.path} (frame {k}, TIMESTEP {int(self.timesteps[k])})"
 
-    def table(self, k: int) -> np.ndarray:
-        """The numeric rows of frame ``k`` (count, ncols)."""
+    def check_unchanged(self) -> None:
+        """Refuse to read through an index of a file that has changed since."""
         st = os.stat(self.path)
         if st.st_size != self.stamp["size"] or st.st_mtime_ns != self.stamp["mtime_ns"]:
             raise FrameError(f"{self.path}: the file changed after it was opened; open it again")
+
+    def table(self, k: int) -> np.ndarray:
+        """The numeric rows of frame ``k`` (count, ncols)."""
+        self.check_unchanged()
         a = self.index.arrays
         start, end, count = int(a["data"][k]), int(a["end"][k]), int(a["count"][k])
         buf = self.source().read(start, end - start)
@@ -208,6 +212,7 @@ class LammpsDump(Trajectory):
         if dimension not in (None, 2, 3, "2", "3"):
             raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
         a = self._dump.index.arrays
+        self._first_table: np.ndarray | None = None
         self._offsets, ambiguous = unwrapped_offsets(a["box"], a["triclinic"])
         if ambiguous:
             k = ambiguous[0]
@@ -269,7 +274,9 @@ class LammpsDump(Trajectory):
         box = self._dump.index.arrays["box"][0]
         if box[7] != 0.0 or box[8] != 0.0:
             return 3
-        z = self._dump.table(0)[:, columns.index(zcols[0])]
+        # kept for the first read of frame 0 (a streaming pass then parses nothing twice)
+        self._first_table = self._dump.table(0)
+        z = self._first_table[:, columns.index(zcols[0])]
         return 2 if z.size >= 2 and float(np.ptp(z)) == 0.0 else 3
 
     def _contacts_path(self, contacts: Any) -> str | None:
@@ -337,11 +344,16 @@ class LammpsDump(Trajectory):
     def _read(self, index: int) -> Frame:
         dump, d = self._dump, self.dimension
         where = dump.where(index)
-        values = dump.table(index)
+        if index == 0 and self._first_table is not None:
+            dump.check_unchanged()
+            values = self._first_table
+        else:
+            values = dump.table(index)
+        self._first_table = None
         plan = self._plan(index)
         a = dump.index.arrays
         order, ids = _id_order(values[:, plan.index["id"]], where, int(a["data_line"][index]))
-        values = values[order]
+        values = np.take(values, order, axis=0)  # much faster than values[order]
         box = self.box(index)
         col = values.__getitem__
         pos = values[:, plan.cols(plan.positions[:d])]
@@ -393,7 +405,7 @@ class LammpsDump(Trajectory):
         return contacts
 
     def __getstate__(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        return {**self.__dict__, "_first_table": None}
 
 
 def _id_order(raw: np.ndarray, where: str, first_line: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,185 @@
+"""Numerically hard situations: each must run or stop with a clear SimulationError, never crash or hang."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+
+def params(**kw):
+    from reference_sim import Params
+
+    return Params.preset("lfdem", **kw)
+
+
+def pair_config(gap, a1=1.0, a2=1.0, box=40.0, angle=0.4):
+    from reference_sim import Configuration
+
+    r = (a1 + a2) * (1.0 + gap / 2.0)
+    c = np.array([box / 2, box / 2])
+    n = np.array([math.cos(angle), math.sin(angle)])
+    return Configuration(np.array([c - 0.5 * r * n, c + 0.5 * r * n]), np.array([a1, a2]), box, box)
+
+
+@pytest.mark.parametrize("gap", [1e-3, 1e-9, 1e-15, 0.0, -1e-9, -1e-3])
+def test_gap_to_zero_stays_spd_and_finite(gap):
+    from reference_sim import Simulation
+    from reference_sim.solver import BlockCholesky
+
+    sim = Simulation(pair_config(gap), params(control="rate", target=1.0))
+    ch = BlockCholesky(sim.n, sim.pi, sim.pj)
+    from reference_sim.resistance import assemble
+
+    assemble(sim.radii, 1.0, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, sim.diag, sim.off)
+    assert ch.factor(sim.diag, sim.off)
+    assert np.isfinite(sim.diag).all() and np.isfinite(sim.off).all()
+    ev = sim.evaluate()
+    assert np.isfinite(ev["stress"]).all() and np.isfinite(ev["velocities"]).all()
+    snaps = list(sim.run(strain=0.01, output_strain=0.01))
+    assert np.isfinite(snaps[-1].stress).all()
+
+
+def test_overlapping_start_configuration_relaxes():
+    """Compress an overlap-free packing by 1.5 %: it starts with overlaps up to about 0.03 a, which the
+    springs and the repulsion remove without error."""
+    from reference_sim import Configuration, Simulation, random_configuration
+
+    base = random_configuration(100, 0.74, seed=3)
+    s = 0.985
+    cfg = Configuration(base.positions * s, base.radii, base.lx * s, base.ly * s)
+    sim = Simulation(cfg, params(control="rate", target=0.1))
+    first = sim.evaluate()
+    assert first["contacts"]["total"] >= 3
+    assert 0.005 < first["max_overlap"] < 0.1
+    last = None
+    for last in sim.run(strain=0.01, output_strain=0.005):
+        assert np.isfinite(last.stress).all()
+    assert last.max_overlap < first["max_overlap"]
+
+
+def test_stiff_contacts():
+    from reference_sim import Simulation, random_configuration
+
+    sim = Simulation(random_configuration(100, 0.78, seed=5), params(control="stress", target=50.0, kn=1e6))
+    last = None
+    for last in sim.run(strain=0.03, output_strain=0.01):
+        assert np.isfinite(last.stress).all()
+    assert last.contact_counts["total"] > 0
+    assert last.max_overlap < 1e-3  # 1e6 springs: tiny overlaps
+
+
+def test_particle_without_neighbours():
+    """A lone disc only feels the one-body drag: zero non-affine motion, spin -gamma/2."""
+    from reference_sim import Configuration, Simulation
+
+    cfg = Configuration(np.array([[5.0, 5.0], [20.0, 15.0]]), np.array([1.0, 1.4]), 30.0, 30.0)
+    sim = Simulation(cfg, params(control="rate", target=2.0))
+    ev = sim.evaluate()
+    assert ev["interacting_pairs"] == 0
+    assert np.allclose(ev["velocities"], [[2.0 * 5.0, 0.0], [2.0 * 15.0, 0.0]])
+    assert np.allclose(ev["angular_velocities"], -1.0)
+    assert ev["viscosity"] == pytest.approx(1.0)  # the solvent only
+    snaps = list(sim.run(strain=0.01, output_strain=0.01))
+    assert snaps[-1].positions[0, 0] == pytest.approx(5.0 + 0.01 * 5.0, rel=1e-12)
+    # a lone particle under stress control: the rate is target / 1 (solvent only)
+    sim2 = Simulation(cfg, params(control="stress", target=3.0))
+    assert sim2.evaluate()["shear_rate"] == pytest.approx(3.0)
+
+
+def _dense_high_stress(n, strain):
+    from reference_sim import Simulation, random_configuration
+
+    sim = Simulation(random_configuration(n, 0.79, seed=11), params(control="stress", target=100.0))
+    worst = 0.0
+    for snap in sim.run(strain=strain, output_strain=0.01):
+        assert np.isfinite(snap.stress).all() and np.isfinite(snap.velocities).all()
+        assert snap.shear_rate > 0
+        worst = max(worst, snap.max_overlap)
+    return worst, snap
+
+
+def test_phi079_sigma100_short():
+    worst, snap = _dense_high_stress(100, 0.06)
+    assert worst < 0.05  # kn = 1e4: overlaps stay a few per cent of a
+    assert snap.contact_counts["total"] > 5
+
+
+@pytest.mark.slow
+def test_phi079_sigma100_long():
+    worst, snap = _dense_high_stress(500, 0.5)
+    assert worst < 0.1
+    assert snap.viscosity > 100
+
+
+def test_low_stress_repulsion_dominated():
+    """sigma = 0.01: the repulsive structure carries most of the stress, the rate is tiny (and may be
+    transiently negative at the start); the run proceeds without contacts."""
+    from reference_sim import Simulation, random_configuration
+
+    sim = Simulation(random_configuration(100, 0.70, seed=3), params(control="stress", target=0.01,
+                                                                      repulsive_length=0.02))
+    snaps = list(sim.run(strain=0.002, output_strain=0.001))
+    last = snaps[-1]
+    assert last.strain == pytest.approx(0.002)
+    assert 0 < last.shear_rate < 1e-3
+    assert last.contact_counts["total"] == 0
+
+
+def test_jamming_negative_rate_is_reported_not_hanging():
+    """A target the contact/repulsion network cannot balance: the rate stays <= 0 and the run stops."""
+    from reference_sim import JammedError, Simulation, random_configuration
+
+    sim = Simulation(random_configuration(100, 0.76, seed=1), params(control="stress", target=-1.0,
+                                                                      stall_steps=200))
+    with pytest.raises(JammedError, match="stalled") as err:
+        for _ in sim.run(strain=0.1, output_strain=0.01):
+            pass
+    assert err.value.step >= 200 and err.value.reason == "strain increment"
+
+
+def test_jam_rate_stops_immediately():
+    from reference_sim import JammedError, Simulation, random_configuration
+
+    sim = Simulation(random_configuration(100, 0.70, seed=3), params(control="stress", target=0.01, jam_rate=0.0))
+    with pytest.raises(JammedError, match="jammed: shear rate") as err:
+        list(sim.run(strain=0.01))
+    assert err.value.step == 0 and "strain 0" in str(err.value)
+
+
+def test_blow_up_guard_names_step_and_cause():
+    from reference_sim import Simulation, SimulationError, random_configuration
+
+    sim = Simulation(random_configuration(100, 0.79, seed=2), params(control="stress", target=100.0,
+                                                                      max_overlap=1e-4))
+    with pytest.raises(SimulationError, match="overlap") as err:
+        list(sim.run(strain=0.5))
+    assert err.value.reason == "overlap" and err.value.step > 0
+
+
+def test_many_particles_crossing_the_sheared_boundary():
+    """Move the Lees-Edwards boundary through the densest row of particle centres: many particles cross it
+    back and forth, and the dynamics is the same as in the unshifted system (a pure translation)."""
+    from reference_sim import Configuration, Simulation, random_configuration
+
+    base = random_configuration(100, 0.72, seed=6)
+    ys = np.sort(base.positions[:, 1])
+    counts = [np.sum(np.abs(ys - y) < 0.3) for y in ys]
+    y_star = ys[int(np.argmax(counts))]
+    pos = base.positions.copy()
+    pos[:, 1] = (pos[:, 1] - y_star) % base.ly  # the uniform flow change gamma*dy is a Galilean shift
+    moved = Configuration(pos, base.radii, base.lx, base.ly)
+    p = params(control="rate", target=1.0, solver_tol=1e-12)
+    a = Simulation(base, p)
+    b = Simulation(moved, p)
+    crossings = 0
+    prev_y = b.pos[:, 1].copy()
+    for sa, sb in zip(a.run(strain=0.4, output_strain=0.002), b.run(strain=0.4, output_strain=0.002),
+                      strict=True):
+        assert sb.viscosity == pytest.approx(sa.viscosity, rel=1e-7)
+        assert np.allclose(sb.stress, sa.stress, rtol=1e-7, atol=1e-9)
+        assert sb.min_gap == pytest.approx(sa.min_gap, rel=1e-7)
+        crossings += int(np.sum(np.abs(sb.positions[:, 1] - prev_y) > 0.5 * base.ly))
+        prev_y = sb.positions[:, 1].copy()
+    assert crossings >= 3

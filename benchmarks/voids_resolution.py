@@ -19,12 +19,12 @@ from __future__ import annotations
 import argparse
 import datetime
 import itertools
+import os
 import platform
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -218,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         "# Performance and resolution of the voids metric",
         "",
         f"Machine: {machine()}. Date: {datetime.date.today().isoformat()}.",
-        f"Command: `{' '.join([Path(sys.executable).name, *sys.argv])}`",
+        f"Command: `{' '.join([os.path.relpath(sys.executable), *sys.argv])}`",
         "",
     ]
     if not args.traj:

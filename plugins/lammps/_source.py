@@ -130,8 +130,8 @@ class GzipSource:
             self._pid = os.getpid()
         return self._f
 
-    def _step(self) -> bool:
-        """Decompress one more compressed chunk into the pending buffer; False at end of data."""
+    def _step(self, keep: bool = True) -> bool:
+        """Decompress one more compressed chunk (into the pending buffer if ``keep``); False at end."""
         if self._eof:
             return False
         f = self._file()
@@ -149,7 +149,10 @@ class GzipSource:
                 out += self._d.decompress(rest)
         except zlib.error as exc:
             raise FrameError(f"{self.path}: corrupt gzip data near compressed byte {self._cpos}: {exc}") from None
-        self._pending += out
+        if keep:
+            self._pending += out
+        else:  # streaming: hand the block out without buffering it
+            self._pending = out
         end = self._upos + len(self._pending)
         if end - self._checkpoints[-1][0] >= self.CHECKPOINT_EVERY:
             self._checkpoints.append((end, self._cpos, self._d.copy()))
@@ -178,10 +181,10 @@ class GzipSource:
 
     def chunks(self) -> Iterator[bytes]:
         self._reset(self._checkpoints[0])
-        while self._step():
-            block = bytes(self._pending)
-            self._upos += len(self._pending)
-            self._pending.clear()
+        while self._step(keep=False):
+            block = self._pending
+            self._upos += len(block)
+            self._pending = bytearray()
             yield block
 
     def close(self) -> None:

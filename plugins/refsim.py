@@ -1,0 +1,363 @@
+"""Plugin ``refsim``: the bundled LF-DEM re-implementation (package ``reference_sim``) as a cfntool source.
+
+- ``cfntool simulate``: run a simulation into H5MD, with a progress bar, checkpoints and resume.
+- Reader ``refsim`` for ``sim:phi=0.76,stress=10,strain=2`` specs: the run is made on first use
+  into a cache directory (keyed by the parameters) and then read as H5MD.
+
+Units are LF-DEM's (lengths a, forces F0, time 6 pi eta0 a^2 / F0, stress eta0 gdot0); they are
+recorded in the H5MD ``/parameters``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from cfntool import Box, Contacts, Frame, ReaderSpec, hookimpl
+from cfntool.atomic import partial_path
+
+UNITS = {
+    "length": "a (small-particle radius)",
+    "force": "F0 (repulsion at contact)",
+    "time": "t0 = 6 pi eta0 a^2 / F0",
+    "stress": "eta0 gdot0 = F0 / (6 pi a^2)",
+    "shear_rate": "1/t0",
+    "viscosity": "eta0",
+}
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """One reference simulation: configuration, control, length of the run and parameter overrides.
+
+    ``stress`` (stress control, eta0 gdot0) or ``rate`` (rate control, 1/t0), exactly one. ``config``
+    is an LF-DEM configuration file; otherwise a random configuration of ``n`` discs at ``phi``
+    with ``seed``. ``overrides`` are extra reference_sim.Params fields (e.g. repulsive_length).
+    """
+
+    phi: float | None = 0.76
+    stress: float | None = None
+    rate: float | None = None
+    n: int = 500
+    strain: float = 1.0
+    output_strain: float = 0.01
+    seed: int = 1
+    preset: str = "paper"
+    config: str | None = None
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if (self.stress is None) == (self.rate is None):
+            raise ValueError("give exactly one of stress (stress control) or rate (rate control)")
+        if self.config is None and self.phi is None:
+            raise ValueError("give phi (random configuration) or an LF-DEM configuration file")
+        if self.strain < 0 or self.output_strain <= 0:
+            raise ValueError(f"strain must be >= 0 and output_strain > 0 (got {self.strain}, {self.output_strain})")
+
+    def params(self) -> Any:
+        from reference_sim import Params
+
+        control, target = ("stress", self.stress) if self.stress is not None else ("rate", self.rate)
+        return Params.preset(self.preset, control=control, target=float(target), phi=self.phi, **dict(self.overrides))
+
+    def configuration(self) -> Any:
+        from reference_sim import random_configuration, read_lfdem_config
+
+        if self.config is not None:
+            return read_lfdem_config(self.config)
+        return random_configuration(n=self.n, phi=float(self.phi), seed=self.seed)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "overrides": dict(self.overrides)}
+
+    def key(self) -> str:
+        """A stable hash of everything that determines the trajectory (for caches and resume checks)."""
+        text = json.dumps({**self.as_dict(), "params": dataclasses.asdict(self.params())}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def snapshot_to_frame(snap: Any, index: int) -> Frame:
+    """A reference_sim Snapshot as a cfntool Frame (stress tensors as 2x2, contacts with forces and states)."""
+
+    def tensor(s: np.ndarray) -> np.ndarray:
+        return np.array([[s[0], s[1]], [s[1], s[2]]])
+
+    counts = snap.contact_counts
+    observables: dict[str, Any] = {
+        "shear_rate": snap.shear_rate,
+        "stress": tensor(snap.stress),
+        "viscosity": snap.viscosity,
+        "n1": snap.n1,
+        "n2": snap.n2,
+        "pressure": snap.pressure,
+        "contact_count": np.array([counts["frictionless"], counts["static"], counts["sliding"]], dtype=np.int64),
+        "min_gap": snap.min_gap,
+        "max_overlap": snap.max_overlap,
+        "kn": snap.kn,
+        "steps": snap.n_steps,
+    }
+    for group, s in snap.stress_groups.items():
+        observables[f"stress_{group}"] = tensor(s)
+        observables[f"viscosity_{group}"] = snap.viscosity_groups[group]
+    contacts = Contacts(snap.contact_pairs, snap.contact_state, snap.normal_force, snap.tangential_force,
+                        dimension=2)
+    return Frame(
+        positions=snap.positions,
+        radii=snap.radii,
+        box=Box.lees_edwards([snap.lx, snap.ly], snap.shear_offset),
+        velocities=snap.velocities,
+        contacts=contacts,
+        time=snap.time,
+        step=snap.step,
+        strain=snap.strain,
+        observables=observables,
+        properties={"angular_velocity": snap.angular_velocities},
+        source=f"reference simulation, frame {index}",
+    )
+
+
+def checkpoint_path(out: str | os.PathLike) -> Path:
+    return Path(str(out) + ".checkpoint.npz")
+
+
+def run_to_h5md(
+    spec: SimSpec,
+    out: str | os.PathLike,
+    *,
+    resume: bool = True,
+    checkpoint_seconds: float = 60.0,
+    progress: Callable[[float, dict[str, float]], None] | None = None,
+) -> Path:
+    """Run ``spec`` into the H5MD file ``out``; resumable.
+
+    Frames are buffered and written, with a checkpoint of the full simulation state, every
+    ``checkpoint_seconds`` of wall time and at the end, so the partial file on disk always
+    matches a checkpoint. A rerun after a crash continues from the last checkpoint; a finished
+    ``out`` is returned untouched. ``progress(strain_done, info)`` is called after each frame.
+    """
+    from cfntool_plugins.h5md import H5MDWriter
+    from reference_sim import Simulation
+
+    out = Path(out)
+    if out.exists() and resume:
+        return out
+    ckpt = checkpoint_path(out)
+    metadata = {"generator": "reference_sim", "spec": spec.as_dict(), "spec_key": spec.key(), "units": UNITS,
+                "mu": spec.params().mu, "phi": spec.phi if spec.phi is not None else math.nan}
+    resuming = resume and ckpt.exists() and partial_path(out).exists() and _same_run(partial_path(out), spec)
+    if resuming:
+        sim = Simulation.load_checkpoint(ckpt)
+        done = int(round(sim.strain / spec.output_strain)) + 1
+        writer = H5MDWriter(out, metadata, resume=True, resume_frames=done)
+        remaining = spec.strain - sim.strain
+        skip_first = True
+    else:
+        sim = Simulation(spec.configuration(), spec.params())
+        writer = H5MDWriter(out, metadata)
+        remaining = spec.strain
+        skip_first = False
+    start_strain = sim.strain
+    pending: list[Frame] = []
+    last_save = time.monotonic()
+    wall0, steps0 = time.monotonic(), sim.step
+
+    def flush() -> None:
+        for frame in pending:
+            writer.write(frame)
+        pending.clear()
+        writer.h5.flush()
+        sim.save_checkpoint(ckpt)
+
+    try:
+        for snap in sim.run(strain=max(remaining, 0.0), output_strain=spec.output_strain):
+            if skip_first:
+                skip_first = False
+                continue
+            pending.append(snapshot_to_frame(snap, writer.n_frames + len(pending)))
+            if progress is not None:
+                elapsed = max(time.monotonic() - wall0, 1e-9)
+                progress(snap.strain - start_strain, {"strain": snap.strain, "viscosity": snap.viscosity,
+                                                      "steps_per_s": (sim.step - steps0) / elapsed})
+            if time.monotonic() - last_save > checkpoint_seconds:
+                flush()
+                last_save = time.monotonic()
+        flush()
+    except BaseException:
+        writer.h5.close()  # keep NAME.partial and the last checkpoint for a resume
+        raise
+    writer.close()
+    ckpt.unlink(missing_ok=True)
+    return out
+
+
+def _same_run(partial: Path, spec: SimSpec) -> bool:
+    """True when the partial file was written for exactly this spec (else it is not resumed)."""
+    import h5py
+
+    try:
+        with h5py.File(partial, "r") as h5:
+            key = h5["parameters/spec_key"][()]
+    except (OSError, KeyError):
+        return False
+    return (key.decode() if isinstance(key, bytes) else str(key)) == spec.key()
+
+
+def initial_state(spec: SimSpec) -> dict[str, Any]:
+    """The t = 0 resistance problem (no motion): shear rate, stress, viscosity and their parts."""
+    from reference_sim import Simulation
+
+    ev = Simulation(spec.configuration(), spec.params()).evaluate()
+
+    def parts(s: np.ndarray) -> dict[str, float]:
+        return {"xx": float(s[0]), "xy": float(s[1]), "yy": float(s[2])}
+
+    groups = ("hydro", "dashpot", "repulsion", "contact")
+    return {
+        "shear_rate": ev["shear_rate"],
+        "stress": parts(ev["stress"]),
+        "viscosity": ev["viscosity"],
+        "stress_groups": {g: parts(ev[f"stress_{g}"]) for g in groups},
+        "viscosity_groups": {g: ev[f"viscosity_{g}"] for g in groups},
+        "n1": ev["n1"],
+        "n2": ev["n2"],
+        "pressure": ev["pressure"],
+        "interacting_pairs": ev["interacting_pairs"],
+        "units": UNITS,
+    }
+
+
+# -- the sim: pseudo-path -------------------------------------------------------------------------
+def parse_sim_spec(text: str) -> SimSpec:
+    """``sim:phi=0.76,stress=10,strain=2[,n=..,seed=..,output_strain=..,preset=..,config=..,KEY=..]``.
+
+    Keys that are not SimSpec fields are reference_sim.Params overrides (e.g. repulsive_length=0.05).
+    """
+    if not text.startswith("sim:"):
+        raise ValueError(f"{text!r}: a simulation source starts with 'sim:'")
+    fields = {f.name for f in dataclasses.fields(SimSpec)} - {"overrides"}
+    kwargs: dict[str, Any] = {}
+    overrides: dict[str, Any] = {}
+    for item in filter(None, text[4:].split(",")):
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"{text!r}: item {item!r} is not KEY=VALUE")
+        try:
+            value: Any = json.loads(raw)
+        except ValueError:
+            value = raw
+        (kwargs if key in fields else overrides)[key.strip()] = value
+    return SimSpec(**kwargs, overrides=overrides)
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("CFNTOOL_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "cfntool")
+    return Path(root) / "sim"
+
+
+def open_sim(path: str, **_: Any) -> Any:
+    """Run (or reuse from the cache) the simulation named by a sim: spec and read it as H5MD."""
+    from cfntool_plugins.h5md import H5MDTrajectory
+
+    spec = parse_sim_spec(path)
+    out = cache_dir() / f"{spec.key()}.h5md"
+    if not out.exists():
+        with _strain_bar(spec.strain, quiet=False) as bar:
+            run_to_h5md(spec, out, progress=bar.progress)
+    traj = H5MDTrajectory(out)
+    traj.path = path
+    return traj
+
+
+# -- the command ------------------------------------------------------------------------------------
+class _strain_bar:
+    """tqdm over strain units with steps/s and the current viscosity."""
+
+    def __init__(self, total: float, quiet: bool) -> None:
+        from cfntool.cli import progress_bar
+
+        self.bar = progress_bar(0, quiet, unit="strain", desc="simulate")
+        self.bar.total = total
+        self.bar.bar_format = "{l_bar}{bar}| {n:.2f}/{total:.2f} strain [{elapsed}<{remaining}{postfix}]"
+        self.done = 0.0
+
+    def progress(self, strain_done: float, info: dict[str, float]) -> None:
+        self.bar.update(strain_done - self.done)
+        self.done = strain_done
+        self.bar.set_postfix(steps_s=f"{info['steps_per_s']:.0f}", eta_r=f"{info['viscosity']:.4g}", refresh=False)
+
+    def __enter__(self) -> _strain_bar:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.bar.close()
+
+
+@click.command()
+@click.option("--phi", type=float, help="Area fraction of a random bidisperse configuration (radii 1 and 1.4).")
+@click.option("--stress", type=float, help="Stress control: target shear stress [eta0 gdot0].")
+@click.option("--rate", type=float, help="Rate control: shear rate [1/t0, t0 = 6 pi eta0 a^2 / F0].")
+@click.option("--n", "n", type=int, default=500, show_default=True, help="Number of discs.")
+@click.option("--strain", type=float, default=30.0, show_default=True,
+              help="Strain units to run; 0 prints the t = 0 rate, stress and viscosity as JSON.")
+@click.option("--output-strain", type=float, default=0.01, show_default=True, help="Strain between frames.")
+@click.option("--seed", type=int, default=1, show_default=True, help="Seed of the random configuration.")
+@click.option("--preset", type=click.Choice(["paper", "lfdem"]), default="paper", show_default=True,
+              help="paper: Debye length 0.02 a (the paper's); lfdem: LF-DEM's defaults (0.05 a).")
+@click.option("--config", type=click.Path(exists=True, dir_okay=False),
+              help="Start from an LF-DEM configuration file instead of a random one.")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+              help="Override a reference_sim.Params field, e.g. --set repulsive_length=0.05 (repeatable).")
+@click.option("--out", type=click.Path(dir_okay=False), default="run.h5md", show_default=True,
+              help="Output H5MD file (resumed from its checkpoint if a run was interrupted).")
+@click.option("--no-resume", is_flag=True, help="Start over even if a checkpoint exists.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def simulate(phi: float | None, stress: float | None, rate: float | None, n: int, strain: float,
+             output_strain: float, seed: int, preset: str, config: str | None, sets: tuple[str, ...], out: str,
+             no_resume: bool, quiet: bool) -> None:
+    """Run the bundled LF-DEM model (2D monolayer, lubrication + frictional contacts + repulsion).
+
+    Stress control (--stress) is what the paper uses; --rate gives rate control. Writes H5MD with
+    positions, Lees-Edwards box, contacts with forces and states, and stress, rate and viscosity
+    per frame. Example: cfntool simulate --phi 0.76 --stress 10 --strain 5 --out run.h5md
+    """
+    from cfntool.cli import parse_metric_options
+
+    overrides = parse_metric_options(tuple(f"p.{s}" for s in sets)).get("p", {})
+    spec = SimSpec(phi=phi, stress=stress, rate=rate, n=n, strain=strain, output_strain=output_strain, seed=seed,
+                   preset=preset, config=config, overrides=overrides)
+    if strain == 0:
+        click.echo(json.dumps(initial_state(spec), indent=2))
+        return
+    if Path(out).exists() and not no_resume:
+        raise click.ClickException(f"{out} exists and is complete; remove it or pass --no-resume to overwrite")
+    with _strain_bar(strain, quiet) as bar:
+        run_to_h5md(spec, out, resume=not no_resume, progress=bar.progress)
+    if not quiet:
+        click.echo(f"wrote {out}")
+
+
+@hookimpl
+def cfntool_register_commands(cli) -> None:
+    cli.add_command(simulate)
+
+
+@hookimpl
+def cfntool_register_readers(registry) -> None:
+    registry.add_reader(ReaderSpec(
+        name="refsim",
+        open=open_sim,
+        sniff=lambda path: str(path).startswith("sim:"),
+        description="run the bundled simulator: sim:phi=0.76,stress=10,strain=2[,n=500,seed=1,...]",
+    ))

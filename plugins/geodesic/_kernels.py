@@ -1,18 +1,21 @@
 """numba kernels of the geodesic index (imported lazily: importing this module compiles or loads them).
 
-Graphs arrive as CSR arrays (``indptr``, ``indices``, int32) whose nodes are grouped by
-connected component (``comp_ptr``: component c holds nodes comp_ptr[c] .. comp_ptr[c+1]-1),
-with the original node order kept inside each component. Only the order of nodes enters the
-chosen-path rule, so every answer equals the answer on the original labels.
+Graphs arrive as CSR arrays (``indptr``, ``indices``, int32) whose nodes are renumbered for
+memory locality and grouped by connected component (``comp_ptr``: component c holds nodes
+comp_ptr[c] .. comp_ptr[c+1]-1). ``lab[x]`` is the original label of node x: the only thing
+the chosen-path rule looks at, so every answer is the answer on the original labels.
 
-The chosen path P(u, v) minimises sum_{x in P} 2^x over the shortest u-v paths. Its prefixes
-are chosen paths, so the paths from u form a tree T_u, built here by BFS: the parent of a node
-is its predecessor of smallest key. Keys are compared without big integers through the
-*record chain* of a path: the vertices that exceed every vertex after them on it. Two paths
-from u compare as their record chains do, lexicographically (see docs/geodesic.md). Each node
-stores ``rp`` (its nearest ancestor with a larger index; the root u counts as +infinity) and
-``rdep`` (its depth in the tree of ``rp`` links), so a comparison lifts both nodes to the
-first place where their chains differ.
+The chosen path P(u, v) minimises sum_{x in P} 2^lab[x] over the shortest u-v paths. Its
+prefixes are chosen paths, so the paths from u form a tree T_u, built here by BFS: the parent
+of a node is its predecessor of smallest key. Keys are compared without big integers through
+the *record chain* of a path: the vertices whose label exceeds every label after them. Two
+paths from u compare as their record chains do, lexicographically (docs/geodesic.md proves
+it). Each node stores ``rp`` (its nearest ancestor with a larger label; the root u counts as
++infinity) and ``rdep`` (its depth in the tree of ``rp`` links), so a comparison lifts both
+nodes to where their chains part.
+
+Visited marks: ``seen[x] - mark`` is the BFS level of x when ``seen[x] >= mark``; each search
+takes a fresh ``mark`` above every value written before, so nothing is reset between sources.
 """
 
 from __future__ import annotations
@@ -20,30 +23,35 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+LOW = 0xFFFFFFFF
+ROOT = np.int64(0x7FFFFFFF) << 32  # info of the root: a label above every label
+
 
 @njit(cache=True, inline="always")
-def _key_less(x, y, rp, rdep):
+def _key_less(x, y, info, rdep):
     """True if the chosen path to x has a smaller key than the one to y (same level, x != y)."""
     while rdep[x] > rdep[y]:
-        x = rp[x]
+        x = info[x] & LOW
     while rdep[y] > rdep[x]:
-        y = rp[y]
-    while rp[x] != rp[y]:
-        x = rp[x]
-        y = rp[y]
-    return x < y
+        y = info[y] & LOW
+    ix = info[x]
+    iy = info[y]
+    while (ix & LOW) != (iy & LOW):
+        ix = info[ix & LOW]
+        iy = info[iy & LOW]
+    return ix < iy  # the labels, in the high bits, decide
 
 
 @njit(cache=True)
-def canonical_tree(indptr, indices, u, mark, stamp, dist, parent, rp, rdep, queue):
-    """Build T_u; returns the number of nodes reached, listed in BFS order in queue[:n].
+def canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue):
+    """Build T_u: parent links, nodes in BFS order in queue[:n]; returns n.
 
-    ``stamp[w] == mark`` flags the nodes of this tree (no reset between sources).
+    ``info[x] = lab[x] << 32 | rp[x]`` packs a node's label with its record parent, the
+    nearest ancestor of larger label, so one load serves each step of a chain walk.
     """
-    stamp[u] = mark
-    dist[u] = 0
+    seen[u] = mark
     parent[u] = -1
-    rp[u] = -1
+    info[u] = ROOT
     rdep[u] = 0
     queue[0] = u
     head = 0
@@ -53,34 +61,35 @@ def canonical_tree(indptr, indices, u, mark, stamp, dist, parent, rp, rdep, queu
         head += 1
         if x != u:
             a = parent[x]
-            while a != u and a < x:
-                a = rp[a]
-            rp[x] = a
+            lx = lab[x] << 32
+            ia = info[a]
+            while ia < lx:
+                a = ia & LOW
+                ia = info[a]
+            info[x] = lx | a
             rdep[x] = rdep[a] + 1
-        d1 = dist[x] + 1
+        d1 = seen[x] + 1
         for e in range(indptr[x], indptr[x + 1]):
             w = indices[e]
-            if stamp[w] != mark:
-                stamp[w] = mark
-                dist[w] = d1
+            sw = seen[w]
+            if sw < mark:
+                seen[w] = d1
                 parent[w] = x
                 queue[tail] = w
                 tail += 1
-            elif dist[w] == d1:
-                p = parent[w]
-                if _key_less(x, p, rp, rdep):
+            elif sw == d1:
+                if _key_less(x, parent[w], info, rdep):
                     parent[w] = x
     return tail
 
 
 @njit(cache=True)
-def bfs_sigma(indptr, indices, u, mark, stamp, dist, sigma, succ_mark, queue):
-    """BFS from u with shortest-path counts sigma (float64); returns the number of nodes reached.
+def bfs_sigma(indptr, indices, u, mark, seen, sigma, succ, queue):
+    """BFS from u with shortest-path counts sigma; returns the number of nodes reached.
 
-    ``succ_mark[x] == mark`` when x has a neighbour one level further (x is no sink).
+    ``succ[x] == mark`` when x has a neighbour one level further (x is no sink).
     """
-    stamp[u] = mark
-    dist[u] = 0
+    seen[u] = mark
     sigma[u] = 1.0
     queue[0] = u
     head = 0
@@ -88,77 +97,81 @@ def bfs_sigma(indptr, indices, u, mark, stamp, dist, sigma, succ_mark, queue):
     while head < tail:
         x = queue[head]
         head += 1
-        d1 = dist[x] + 1
+        d1 = seen[x] + 1
+        sx = sigma[x]
         for e in range(indptr[x], indptr[x + 1]):
             w = indices[e]
-            if stamp[w] != mark:
-                stamp[w] = mark
-                dist[w] = d1
-                sigma[w] = 0.0
+            sw = seen[w]
+            if sw < mark:
+                seen[w] = d1
+                sigma[w] = sx
                 queue[tail] = w
                 tail += 1
-            if dist[w] == d1:
-                sigma[w] += sigma[x]
-                succ_mark[x] = mark
+                succ[x] = mark
+            elif sw == d1:
+                sigma[w] += sx
+                succ[x] = mark
     return tail
 
 
 @njit(cache=True)
-def _bfs_dist(indptr, indices, u, mark, stamp, dist, queue):
-    stamp[u] = mark
-    dist[u] = 0
+def _bfs(indptr, indices, u, mark, seen, queue):
+    seen[u] = mark
     queue[0] = u
     head = 0
     tail = 1
     while head < tail:
         x = queue[head]
         head += 1
-        d1 = dist[x] + 1
+        d1 = seen[x] + 1
         for e in range(indptr[x], indptr[x + 1]):
             w = indices[e]
-            if stamp[w] != mark:
-                stamp[w] = mark
-                dist[w] = d1
+            if seen[w] < mark:
+                seen[w] = d1
                 queue[tail] = w
                 tail += 1
     return tail
 
 
-@njit(cache=True)
-def _tree_sums(queue, nvis, parent, sub, counts, weight):
-    """Add weight * (kept endpoints below a) to counts[a] for every node a of the tree.
+@njit(cache=True, inline="always")
+def _settle(indptr, indices, w, keep, invariant, parent, sub, cand, mark, seen, sigma, delta, counts, weight):
+    """Reverse-sweep step at node w: its kept endpoints below (plus ``keep`` for itself) go to
+    counts[w] and up the tree (or, for ``invariant``, up the DAG in proportion to sigma).
 
-    ``sub`` holds 1 at kept endpoints and 0 elsewhere on entry; returns sum_a sub-total.
+    Leaves ``sub`` / ``delta`` of w at 0 for the next source; marks w's parent as having a child.
     """
-    total = 0
-    for k in range(nvis - 1, -1, -1):
-        w = queue[k]
-        s = sub[w]
-        if s:
-            counts[w] += weight * s
-            total += s
-            if k:
-                sub[parent[w]] += s
-    return total
-
-
-@njit(cache=True)
-def _brandes_sums(indptr, indices, queue, nvis, dist, sigma, delta, counts, weight):
-    """Add weight * (expected visits of a by a uniform geodesic to a kept endpoint) to counts[a].
-
-    ``delta`` holds 1.0 at kept endpoints and 0.0 elsewhere on entry (same tree stamp).
-    """
-    for k in range(nvis - 1, -1, -1):
-        w = queue[k]
-        dw = delta[w]
+    if invariant:
+        dw = delta[w] + keep
+        delta[w] = 0.0
         if dw != 0.0:
             counts[w] += weight * dw
-            dp = dist[w] - 1
+            dp = seen[w] - 1
             f = dw / sigma[w]
             for e in range(indptr[w], indptr[w + 1]):
-                p = indices[e]
-                if dist[p] == dp:
-                    delta[p] += sigma[p] * f
+                q = indices[e]
+                if seen[q] == dp:
+                    delta[q] += sigma[q] * f
+    else:
+        s = sub[w] + keep
+        sub[w] = 0
+        p = parent[w]
+        cand[p] = mark
+        if s:
+            counts[w] += weight * s
+            sub[p] += s
+
+
+@njit(cache=True, inline="always")
+def _settle_root(u, invariant, sub, delta, counts, weight):
+    """Count the source itself (on every kept path from it); returns its number of kept pairs."""
+    if invariant:
+        c = delta[u]
+        delta[u] = 0.0
+    else:
+        c = sub[u]
+        sub[u] = 0
+    counts[u] += weight * c
+    return c
 
 
 @njit(cache=True)
@@ -172,13 +185,32 @@ def _triangle_offsets(m):
 
 
 @njit(cache=True)
-def exact(indptr, indices, comp_ptr, invariant, counts, pairs_out):
-    """Exact index of every component: returns (total, n_kept), adds per-node counts to ``counts``.
+def _work(n):
+    """Per-search arrays: seen, cand, queue, parent, info, rdep, sub, sigma, delta."""
+    return (
+        np.full(n, -1, np.int64),
+        np.full(n, -1, np.int64),
+        np.empty(n, np.int32),
+        np.empty(n, np.int32),
+        np.empty(n, np.int64),
+        np.empty(n, np.int32),
+        np.zeros(n, np.int32),
+        np.empty(n, np.float64),
+        np.zeros(n, np.float64),
+    )
 
-    Sources are streamed in increasing order. When v is an endpoint candidate of T_u (a leaf,
-    or a sink of the BFS DAG for ``invariant``) with v > u, bit (v, u) of a lower-triangular
-    bit matrix records it; later, at source v, the pair is kept if u is a candidate of T_v too.
-    The first rows of ``pairs_out`` receive kept pairs (smaller, larger node) while room lasts.
+
+@njit(cache=True)
+def exact(indptr, indices, lab, comp_ptr, invariant, counts, pairs_out):
+    """Exact index of every component: returns (total, n_kept), adds per-node counts to ``counts``
+    (float64; whole numbers for the ChemNetworks rule).
+
+    Sources are streamed in node order. When v is an endpoint candidate of T_u (a leaf; for
+    ``invariant`` a sink of the BFS DAG) and v > u, bit (v, u) of a lower-triangular bit matrix
+    records it; at source v the pair is kept if u is a candidate of T_v too. One reverse sweep
+    over the BFS order finds the leaves (children come first), applies the rule and adds the
+    kept endpoints below each node to its count. The first rows of ``pairs_out`` receive kept
+    pairs while room lasts.
     """
     n = indptr.shape[0] - 1
     ncomp = comp_ptr.shape[0] - 1
@@ -187,19 +219,12 @@ def exact(indptr, indices, comp_ptr, invariant, counts, pairs_out):
         maxm = max(maxm, comp_ptr[c + 1] - comp_ptr[c])
     off = _triangle_offsets(maxm)
     bits = np.zeros(off[maxm], np.uint64)
-    stamp = np.full(n, -1, np.int32)
-    cand = np.full(n, -1, np.int32)  # cand[x] == mark: x has a child (tree) / successor (DAG)
-    dist = np.empty(n, np.int32)
-    queue = np.empty(n, np.int32)
-    parent = np.empty(n, np.int32)
-    rp = np.empty(n, np.int32)
-    rdep = np.empty(n, np.int32)
-    sub = np.zeros(n, np.int64)
-    sigma = np.empty(n, np.float64)
-    delta = np.zeros(n, np.float64)
+    seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
     total = 0
     n_kept = 0
     cap = pairs_out.shape[0]
+    mark = 0
+    one = np.uint64(1)
     for c in range(ncomp):
         base = comp_ptr[c]
         m = comp_ptr[c + 1] - base
@@ -208,113 +233,85 @@ def exact(indptr, indices, comp_ptr, invariant, counts, pairs_out):
         bits[: off[m]] = 0
         for u in range(base, base + m):
             if invariant:
-                nvis = bfs_sigma(indptr, indices, u, u, stamp, dist, sigma, cand, queue)
+                nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
             else:
-                nvis = canonical_tree(indptr, indices, u, u, stamp, dist, parent, rp, rdep, queue)
-                for k in range(1, nvis):
-                    cand[parent[queue[k]]] = u
+                nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
             lu = u - base
             row = off[lu]
-            for k in range(1, nvis):
+            for k in range(nvis - 1, 0, -1):
                 w = queue[k]
                 keep = 0
-                if cand[w] != u:
+                if cand[w] != mark:
                     lw = w - base
                     if lw > lu:
-                        bits[off[lw] + (lu >> 6)] |= np.uint64(1) << np.uint64(lu & 63)
-                    elif (bits[row + (lw >> 6)] >> np.uint64(lw & 63)) & np.uint64(1):
+                        bits[off[lw] + (lu >> 6)] |= one << np.uint64(lu & 63)
+                    elif (bits[row + (lw >> 6)] >> np.uint64(lw & 63)) & one:
                         keep = 1
                         if n_kept < cap:
                             pairs_out[n_kept, 0] = w
                             pairs_out[n_kept, 1] = u
                         n_kept += 1
-                        total += dist[w] + 1
-                if invariant:
-                    delta[w] = keep
-                else:
-                    sub[w] = keep
-            if invariant:
-                delta[u] = 0.0
-                _brandes_sums(indptr, indices, queue, nvis, dist, sigma, delta, counts, 1.0)
-            else:
-                sub[u] = 0
-                _tree_sums(queue, nvis, parent, sub, counts, 1)
+                        total += seen[w] - mark + 1
+                _settle(indptr, indices, w, keep, invariant, parent, sub, cand, mark, seen, sigma, delta, counts, 1.0)
+            _settle_root(u, invariant, sub, delta, counts, 1.0)
+            mark = seen[queue[nvis - 1]] + 1
     return total, n_kept
 
 
 @njit(cache=True)
-def source_totals(indptr, indices, sources, invariant, weights, counts):
+def source_totals(indptr, indices, lab, sources, invariant, weights, counts):
     """S(u) = sum of (d(u, v) + 1) over the kept pairs (u, v), for each u in ``sources``.
 
     No bit matrix: whether u is an endpoint candidate of T_v is read off the trees (or BFS) of
-    u's neighbours x: u has a child x in T_v iff d(x, v) = d(u, v) + 1 and P(x, v) starts x, u.
-    ``counts`` receives weights[i] times the per-node participation of source i's kept paths.
+    u's neighbours x: u has a child x in T_v iff d(x, v) = d(u, v) + 1 and P(x, v) starts x, u
+    (for ``invariant``: u is no sink of the BFS from v iff some x has d(x, v) = d(u, v) + 1).
+    ``counts`` receives weights[i] times the participation counts of source i's kept paths.
     Returns (S, K) as int64 arrays, K(u) = number of kept pairs (u, v). Summed over all sources
     both are twice the exact answers.
     """
     n = indptr.shape[0] - 1
-    stamp = np.full(n, -1, np.int32)
-    cand = np.full(n, -1, np.int32)
-    dist = np.empty(n, np.int32)
-    queue = np.empty(n, np.int32)
-    parent = np.empty(n, np.int32)
-    rp = np.empty(n, np.int32)
-    rdep = np.empty(n, np.int32)
-    sub = np.zeros(n, np.int64)
-    sigma = np.empty(n, np.float64)
-    delta = np.zeros(n, np.float64)
-    # the neighbour's tree
-    stamp2 = np.full(n, -1, np.int32)
-    dist2 = np.empty(n, np.int32)
-    queue2 = np.empty(n, np.int32)
-    parent2 = np.empty(n, np.int32)
-    rp2 = np.empty(n, np.int32)
-    rdep2 = np.empty(n, np.int32)
+    seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
+    seen2, _, queue2, parent2, info2, rdep2, _, _, _ = _work(n)
     branch = np.empty(n, np.int32)
-    blocked = np.full(n, -1, np.int32)  # blocked[v] == i: u is no endpoint candidate of T_v
+    blocked = np.full(n, -1, np.int64)  # blocked[v] == mark: u is no endpoint candidate of T_v
     out = np.zeros(sources.shape[0], np.int64)
     nk = np.zeros(sources.shape[0], np.int64)
+    mark = 0
     mark2 = 0
     for i in range(sources.shape[0]):
         u = sources[i]
         if invariant:
-            nvis = bfs_sigma(indptr, indices, u, i, stamp, dist, sigma, cand, queue)
+            nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
         else:
-            nvis = canonical_tree(indptr, indices, u, i, stamp, dist, parent, rp, rdep, queue)
-            for k in range(1, nvis):
-                cand[parent[queue[k]]] = i
+            nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
         for e in range(indptr[u], indptr[u + 1]):
             x = indices[e]
             if invariant:
-                nv2 = _bfs_dist(indptr, indices, x, mark2, stamp2, dist2, queue2)
+                nv2 = _bfs(indptr, indices, x, mark2, seen2, queue2)
                 for k in range(nv2):
                     v = queue2[k]
-                    if dist2[v] == dist[v] + 1:
-                        blocked[v] = i
+                    if seen2[v] - mark2 == seen[v] - mark + 1:
+                        blocked[v] = mark
             else:
-                nv2 = canonical_tree(indptr, indices, x, mark2, stamp2, dist2, parent2, rp2, rdep2, queue2)
+                nv2 = canonical_tree(indptr, indices, lab, x, mark2, seen2, parent2, info2, rdep2, queue2)
                 for k in range(1, nv2):
                     v = queue2[k]
                     p = parent2[v]
                     branch[v] = v if p == x else branch[p]
-                    if branch[v] == u and dist2[v] == dist[v] + 1:
-                        blocked[v] = i
-            mark2 += 1
-        s = 0
-        for k in range(1, nvis):
+                    if branch[v] == u and seen2[v] - mark2 == seen[v] - mark + 1:
+                        blocked[v] = mark
+            mark2 = seen2[queue2[nv2 - 1]] + 1
+        s_u = 0
+        for k in range(nvis - 1, 0, -1):
             w = queue[k]
-            keep = 1 if (cand[w] != i and blocked[w] != i) else 0
-            s += keep * (dist[w] + 1)
-            nk[i] += keep
-            if invariant:
-                delta[w] = keep
-            else:
-                sub[w] = keep
-        out[i] = s
-        if invariant:
-            delta[u] = 0.0
-            _brandes_sums(indptr, indices, queue, nvis, dist, sigma, delta, counts, weights[i])
-        else:
-            sub[u] = 0
-            _tree_sums(queue, nvis, parent, sub, counts, weights[i])
+            keep = 0
+            if cand[w] != mark and blocked[w] != mark:
+                keep = 1
+                nk[i] += 1
+                s_u += seen[w] - mark + 1
+            _settle(indptr, indices, w, keep, invariant, parent, sub, cand, mark, seen, sigma, delta, counts,
+                    weights[i])
+        _settle_root(u, invariant, sub, delta, counts, weights[i])
+        out[i] = s_u
+        mark = seen[queue[nvis - 1]] + 1
     return out, nk

@@ -50,10 +50,11 @@ class GeodesicResult:
 
 @dataclass
 class ComponentGraph:
-    """CSR adjacency (int32) with nodes grouped by component, original order kept inside each.
+    """CSR adjacency (int32) with nodes renumbered for locality and grouped by component.
 
-    ``order[k]`` is the original id of CSR node k; component c holds CSR nodes
-    ``comp_ptr[c] .. comp_ptr[c+1]-1``.
+    ``order[k]`` is the original id of CSR node k (the label the chosen-path rule compares);
+    component c holds CSR nodes ``comp_ptr[c] .. comp_ptr[c+1]-1``, components in order of
+    increasing size.
     """
 
     n: int
@@ -78,13 +79,23 @@ def simple_edges(edges: np.ndarray, n: int) -> np.ndarray:
     return np.stack([keys // n, keys % n], axis=1) if keys.size else np.zeros((0, 2), np.int64)
 
 
-def component_graph(edges: np.ndarray, n: int) -> ComponentGraph:
-    """Group the nodes of a simple graph by igraph's connected components, as CSR.
+def _csr(a: np.ndarray, b: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Symmetric CSR (indptr, indices as int32, sorted rows) of the undirected edges a[k]-b[k]."""
+    src, dst = np.concatenate([a, b]), np.concatenate([b, a])
+    srt = np.lexsort((dst, src))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=n))]).astype(np.int32)
+    return indptr, dst[srt].astype(np.int32)
 
-    Components come in order of increasing size (ties by first node); a stable sort keeps the
-    original node order inside each component.
+
+def component_graph(edges: np.ndarray, n: int) -> ComponentGraph:
+    """igraph's connected components of the simple graph, as one CSR renumbered for locality.
+
+    Inside a component nodes follow the reverse Cuthill-McKee order (neighbours get nearby
+    numbers, so the searches touch nearby memory); the original ids travel along in ``order``.
     """
     import igraph
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
 
     e = simple_edges(edges, n)
     graph = igraph.Graph(n=n, edges=e, directed=False)
@@ -92,16 +103,14 @@ def component_graph(edges: np.ndarray, n: int) -> ComponentGraph:
     sizes = np.bincount(membership, minlength=int(membership.max()) + 1 if n else 0)
     rank = np.empty(sizes.size, np.int64)
     rank[np.argsort(sizes, kind="stable")] = np.arange(sizes.size)
-    order = np.argsort(rank[membership], kind="stable")
-    sizes = np.sort(sizes, kind="stable")
-    comp_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    indptr, indices = _csr(e[:, 0], e[:, 1], n)
+    adjacency = csr_matrix((np.ones(indices.size, np.int8), indices, indptr), shape=(n, n))
+    rcm = reverse_cuthill_mckee(adjacency, symmetric_mode=True).astype(np.int64) if n else np.zeros(0, np.int64)
+    order = rcm[np.argsort(rank[membership[rcm]], kind="stable")]
+    comp_ptr = np.concatenate([[0], np.cumsum(np.sort(sizes, kind="stable"))]).astype(np.int64)
     local = np.empty(n, np.int64)
     local[order] = np.arange(n)
-    a = np.concatenate([local[e[:, 0]], local[e[:, 1]]])
-    b = np.concatenate([local[e[:, 1]], local[e[:, 0]]])
-    srt = np.lexsort((b, a))
-    indices = b[srt].astype(np.int32)
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=n))]).astype(np.int32)
+    indptr, indices = _csr(local[e[:, 0]], local[e[:, 1]], n)
     return ComponentGraph(n, indptr, indices, comp_ptr, order)
 
 
@@ -125,17 +134,16 @@ def geodesic_exact(
     k = _kernels()
     g = component_graph(edges, n)
     invariant = variant == "invariant"
+    counts = np.zeros(n)
+    pairs = np.zeros((0 if low_memory else max_pairs, 2), np.int64)
     if low_memory:
-        counts = np.zeros(n)
-        s, nk = k.source_totals(g.indptr, g.indices, np.arange(n, dtype=np.int64), invariant, np.full(n, 0.5), counts)
+        sources = np.arange(n, dtype=np.int64)
+        s, nk = k.source_totals(g.indptr, g.indices, g.order, sources, invariant, np.full(n, 0.5), counts)
         total, n_kept = int(s.sum()) // 2, int(nk.sum()) // 2
-        if not invariant:
-            counts = np.rint(counts).astype(np.int64)
-        pairs = np.zeros((0, 2), np.int64)
     else:
-        counts = np.zeros(n, np.float64 if invariant else np.int64)
-        pairs = np.zeros((max_pairs, 2), np.int64)
-        total, n_kept = k.exact(g.indptr, g.indices, g.comp_ptr, invariant, counts, pairs)
+        total, n_kept = k.exact(g.indptr, g.indices, g.order, g.comp_ptr, invariant, counts, pairs)
+    if not invariant:
+        counts = np.rint(counts).astype(np.int64)
     kept = None
     if max_pairs and not low_memory:
         kept = np.sort(g.order[pairs[: min(n_kept, max_pairs)]], axis=1)
@@ -175,18 +183,16 @@ def geodesic_sampled(
     n_small = int(np.searchsorted(g.sizes, samples, side="right"))
     start = int(g.comp_ptr[n_small])
     counts = np.zeros(n)
-    small_counts = np.zeros(n, np.float64 if invariant else np.int64)
-    total, n_kept = k.exact(g.indptr, g.indices, g.comp_ptr[: n_small + 1], invariant, small_counts,
+    total, n_kept = k.exact(g.indptr, g.indices, g.order, g.comp_ptr[: n_small + 1], invariant, counts,
                             np.zeros((0, 2), np.int64))
     total, n_kept = float(total), float(n_kept)
-    counts += small_counts
     var = 0.0
     pool = n - start
     if pool:
         rng = np.random.default_rng(seed)
         sources = start + np.sort(rng.choice(pool, size=samples, replace=False)).astype(np.int64)
         w = pool / (2.0 * samples)
-        s, nk = k.source_totals(g.indptr, g.indices, sources, invariant, np.full(samples, w), counts)
+        s, nk = k.source_totals(g.indptr, g.indices, g.order, sources, invariant, np.full(samples, w), counts)
         total += w * float(s.sum())
         n_kept += w * float(nk.sum())
         var = (pool / 2.0) ** 2 * (1.0 - samples / pool) * float(np.var(s, ddof=1)) / samples

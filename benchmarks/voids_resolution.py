@@ -2,7 +2,7 @@
 
 For cell sizes 1..8 small radii and both occupancy rules: mean void fraction and domain
 count (with standard errors over frames) and the cost per frame; then the overlap rule on
-finer cells against the exact void fraction of the network discs; then the cost at N = 500
+finer cells against 1 - (network disc area) / (box area); then the cost at N = 500
 and N = 20000 against contact detection on the same frame (the baseline). Prints the tables
 and writes docs/performance_voids.md.
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from cfntool import Box, Contacts, ContactState, Frame
 from cfntool.atomic import write_text
-from cfntool.contacts import find_contacts
+from cfntool.contacts import find_contacts, separations
 from cfntool.network import degrees
 from cfntool.stats import summarize
 from cfntool.synthetic import bidisperse_radii, disc_packing, relax
@@ -41,14 +41,34 @@ FINE = (1.0, 0.5, 0.25, 0.125, 0.0625)
 NONSLIDING_FRACTIONS = (0.05, 0.15, 0.3, 0.6)
 CONTACT_TOL = 0.02
 PHI_3D = 0.55
+MAX_OVERLAP = 1e-3  # small radii
+
+
+def max_overlap(positions: np.ndarray, radii: np.ndarray, box: Box) -> float:
+    """Largest overlap a_i + a_j - |r_ij| of any pair (0 when none overlaps)."""
+    pairs = find_contacts(positions, radii, box)
+    if len(pairs) == 0:
+        return 0.0
+    dist = np.linalg.norm(separations(positions, pairs, box), axis=1)
+    return float(np.max(radii[pairs[:, 0]] + radii[pairs[:, 1]] - dist))
+
+
+def remove_overlaps(positions: np.ndarray, radii: np.ndarray, box: Box) -> np.ndarray:
+    """Relax further (soft repulsion, cfntool.synthetic.relax) until no overlap exceeds MAX_OVERLAP."""
+    for _ in range(20):
+        if max_overlap(positions, radii, box) <= MAX_OVERLAP:
+            break
+        positions = relax(positions, radii, box, iterations=200, step=0.5)
+    return positions
 
 
 def packings(n: int, phi: float, frames: int) -> list[tuple[np.ndarray, np.ndarray, Box, np.ndarray]]:
-    """Independent relaxed packings (random Lees-Edwards offsets) and their contact pairs."""
+    """Independent overlap-free packings (random Lees-Edwards offsets) and their contact pairs."""
     out = []
     for seed in range(frames):
         offset = float(np.random.default_rng(1000 + seed).uniform(0.0, 50.0))
         positions, radii, box = disc_packing(n, phi, seed, shear_offset=offset)
+        positions = remove_overlaps(positions, radii, box)
         out.append((positions, radii, box, find_contacts(positions, radii, box, CONTACT_TOL)))
     return out
 
@@ -222,8 +242,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         "",
     ]
     if not args.traj:
+        worst = max(max_overlap(p, r, b) for p, r, b, _ in packs)
         md += [
             f"Frames: {args.frames} relaxed bidisperse packings per setting (N = {args.n}, radii 1 and 1.4, "
+            f"largest overlap {worst:.1e}, "
             f"phi = {args.phi}, random Lees-Edwards offset), contacts |r_ij| <= (a_i + a_j)(1 + {CONTACT_TOL}), "
             "each contact non-sliding with probability p_nonsliding (else sliding); layer nonsliding. "
             "Cells in small radii (the default 4 gives 13x13 here, as in the paper). Means ± standard "
@@ -240,7 +262,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             [(r["rule"], f"{r['cell']:g}", r["shape"], mean_err(r["void_fraction"]), mean_err(r["void_domains"]),
               f"{r['cost_ms']:.2f}") for r in rows],
         )
-        head = f"## {title}: network fraction {net:.2f}, exact void fraction of the network discs {exact:.3f}"
+        head = f"## {title}: network fraction {net:.2f}, 1 - network disc area / box area {exact:.3f}"
         print(head + "\n" + text + "\n")
         md += [head, "", text, ""]
         for rule in ("center", "overlap"):
@@ -250,7 +272,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         extrapolated = 2 * fine[-1][2] - fine[-2][2]
         text = table(["cell", "grid", "void fraction", "void domains", "ms"],
                      [(f"{c:g}", s, f"{vf:.4f}", nd, f"{ms:.1f}") for c, s, vf, nd, ms in fine])
-        note = (f"Overlap rule on finer cells, first frame: exact {network_void_fraction(frames[0], layer):.4f}, "
+        covered = network_void_fraction(frames[0], layer)
+        note = (f"Overlap rule on finer cells, first frame: 1 - disc area / box area {covered:.4f} "
+                "(exact when the discs do not overlap), "
                 f"linear extrapolation of the last two cells to 0: {extrapolated:.4f}.")
         print(text + "\n" + note + "\n")
         md += [text, "", note, ""]
@@ -270,7 +294,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(text)
     md += ["## Cost per frame", "",
            f"`Voids.compute` on one frame (2D: phi = {args.phi}; 3D: relaxed spheres at phi = {PHI_3D}; "
-           "Lees-Edwards offset; contacts non-sliding with probability 0.3), best of 3; baseline: "
+           "Lees-Edwards offset; contacts non-sliding with probability 0.3; these frames are only partly "
+           "relaxed, which does not matter for cost), best of 3; baseline: "
            f"`find_contacts(tol={CONTACT_TOL})` on the same frame in the same run.", "", text, ""]
     write_text(args.out, "\n".join(md))
     print(f"wrote {args.out}")

@@ -202,7 +202,7 @@ def analyze(traj: str, metrics: str | None, layers: str, metric_options: tuple[s
     with progress_bar(len(source.indices), quiet, desc="analyze") as bar:
         result = run_analysis(source.trajectory, runs, source.indices, source.frame_options, jobs=jobs,
                               scheduler=scheduler, progress=bar.update)
-    summary = write_results(result, out_dir, {"source": source.describe()})
+    summary = write_results(result, out_dir, {"source": source.describe()}, source.friction_parameters())
     if not quiet:
         click.echo(format_summary(summary))
         click.echo(f"wrote {out_dir}/summary.json and {out_dir}/frames.csv")

@@ -390,10 +390,11 @@ class Frame:
             raise FrameError(f"{_where(src)}radius of particle {k} is {self.radii[k]}; radii must be > 0")
         self.ids = np.arange(n, dtype=np.int64) if self.ids is None else _as_array(self.ids, "ids", np.int64, src)
         _check_shape(self.ids, (n,), "ids", src)
-        uniq, counts = np.unique(self.ids, return_counts=True)
-        if uniq.size != n:
-            dup = uniq[counts > 1]
-            raise FrameError(f"{_where(src)}ids must be unique; {dup.size} id(s) repeat, e.g. {dup[:5].tolist()}")
+        if n > 1 and not np.all(self.ids[1:] > self.ids[:-1]):  # increasing ids (the usual case) are unique
+            uniq, counts = np.unique(self.ids, return_counts=True)
+            if uniq.size != n:
+                dup = uniq[counts > 1]
+                raise FrameError(f"{_where(src)}ids must be unique; {dup.size} id(s) repeat, e.g. {dup[:5].tolist()}")
         self.types = np.zeros(n, np.int32) if self.types is None else _as_array(self.types, "types", np.int32, src)
         _check_shape(self.types, (n,), "types", src)
         for name in ("velocities", "forces"):

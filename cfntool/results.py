@@ -50,10 +50,20 @@ def _cell(x: Any) -> Any:
     return x
 
 
-def write_results(result: AnalysisResult, out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write DIR/summary.json and DIR/frames.csv atomically; returns the summary."""
+def write_results(
+    result: AnalysisResult,
+    out_dir: str | Path,
+    extra: dict[str, Any] | None = None,
+    parameters: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Write DIR/summary.json and DIR/frames.csv atomically; returns the summary.
+
+    ``extra`` adds top-level keys; ``parameters`` updates the recorded parameters (e.g. the mu a
+    reader applied).
+    """
     out = Path(out_dir)
     summary = result.summary()
+    summary["parameters"].update(parameters or {})
     if extra:
         summary = {**summary, **extra}
     header, rows = frame_table(result)

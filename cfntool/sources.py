@@ -50,8 +50,18 @@ class Source:
     indices: list[int]
     frame_options: FrameOptions
 
+    reader_options: dict[str, Any]
+
+    def friction_parameters(self) -> dict[str, Any]:
+        """mu and rtol in effect, whoever applies them (the reader, the host, or the source's own metadata)."""
+        mu = self.reader_options.get("mu", self.frame_options.mu)
+        rtol = self.reader_options.get("sliding_rtol", self.frame_options.sliding_rtol)
+        return {"mu": mu if mu is not None else self.trajectory.metadata.get("mu"), "sliding_rtol": rtol}
+
     def describe(self) -> dict[str, Any]:
-        return {"path": self.path, "format": self.reader.name, "metadata": self.trajectory.metadata}
+        """Where the frames came from, for summary.json: path, format, reader options, metadata."""
+        return {"path": self.path, "format": self.reader.name, "reader_options": self.reader_options,
+                "metadata": self.trajectory.metadata}
 
 
 def parse_mapping(text: str | None) -> dict[str, str] | None:
@@ -76,7 +86,8 @@ def open_source(path: str, options: SourceOptions, registry: Registry) -> Source
         flags = ", ".join("--" + k.replace("_", "-") for k in refused)
         raise ValueError(f"format {reader.name!r} does not take {flags} (it takes: "
                          f"{', '.join('--' + o.replace('_', '-') for o in sorted(reader.options)) or 'none'})")
-    trajectory = reader.open(path, **{k: v for k, v in given.items() if k in reader.options})
+    passed = {k: v for k, v in given.items() if k in reader.options}
+    trajectory = reader.open(path, **passed)
     host_mu = options.mu if "mu" not in reader.options else None
     frame_options = FrameOptions(
         contact_tol=options.contact_tol,
@@ -85,4 +96,4 @@ def open_source(path: str, options: SourceOptions, registry: Registry) -> Source
         skip_strain=options.skip_strain,
     )
     indices = list(range(len(trajectory)))[slice(options.start, options.stop, options.step)]
-    return Source(path, trajectory, reader, indices, frame_options)
+    return Source(path, trajectory, reader, indices, frame_options, passed)

@@ -45,6 +45,9 @@ def test_analyze_edges_on_the_fixture(tmp_path, run):
     edges = summary["metrics"]["edges"]
     k = edges["frictional"]["mean_coordination"]["mean"]
     assert 3.0 < k < 4.0  # 2 * ~340 contacts / 200 discs
+    # the reader applied mu: it is still recorded, with the contacts file it read
+    assert summary["parameters"]["mu"] == 1.0 and summary["parameters"]["sliding_rtol"] == 1e-5
+    assert summary["source"]["reader_options"]["contacts"].endswith("contacts.local")
 
 
 @pytest.mark.parametrize("suffix", [".h5md", ".gsd"])

@@ -81,12 +81,22 @@ def test_series_has_every_array(series):
     assert list(blocks) == ["particles", "contacts", "box", *(f"voids_{layer}" for layer in LAYERS)]
     particles = blocks["particles"].point_data
     for layer in LAYERS:
-        assert {f"coordination_{layer}", f"in_network_{layer}", f"geodesic_count_{layer}"} <= set(particles)
-    assert np.array_equal(particles["geodesic_count_sliding"], 1.5 * particles["coordination_sliding"])
+        assert {f"coordination_{layer}", f"in_network_{layer}", f"geodesic_counts_{layer}"} <= set(particles)
+    assert np.array_equal(particles["geodesic_counts_sliding"], 1.5 * particles["coordination_sliding"])
     assert set(blocks["contacts"].cell_data) == {"contact", "id_i", "id_j", "state", "normal_force",
                                                  "tangential_force", "mobilisation", "segment"}
     assert any(blocks[f"voids_{layer}"].n_cells for layer in LAYERS)
     assert any((b["contacts"].cell_data["segment"] > 0).any() for b, _ in series)  # some contact crosses a face
+
+
+def test_metrics_without_fields_are_refused():
+    from cfntool_plugins.edges import Edges
+
+    registry = Registry(metrics={"edges": Edges, "voids": Voids})
+    with pytest.raises(ValueError, match="no per-particle fields"):
+        SceneBuilder(["sliding"], metrics=["edges"], registry=registry)
+    with pytest.raises(ValueError, match="not requested"):
+        SceneBuilder(["sliding"], metrics=["voids"], metric_options={"edges": {"kmax": 3}}, registry=registry)
 
 
 def test_vtkhdf_reads_back_with_vtk_including_time_steps(tmp_path, series, trajectory):

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..frame import Box, Frame
+from ..frame import LAYERS, Box, ContactState, Frame, check_layer
 
 if TYPE_CHECKING:
     from cfntool_plugins.voids import VoidGrid
@@ -177,19 +177,21 @@ def mobilisation(frame: Frame, mu: float | None) -> np.ndarray:
 
 # -- blocks -----------------------------------------------------------------------------------
 def layer_degrees(frame: Frame, layers: Sequence[str]) -> dict[str, np.ndarray]:
-    """Contacts per particle in each layer (N,) int32."""
+    """Contacts per particle in each layer (N,) int32 (sums of per-state degrees: one pass)."""
     c = frame.contacts
-    return {layer: np.bincount(c.layer_pairs(layer).ravel(), minlength=frame.n).astype(np.int32) for layer in layers}
+    by_state = {int(s): np.bincount(c.pairs[c.state == s].ravel(), minlength=frame.n) for s in ContactState}
+    return {layer: sum(by_state[int(s)] for s in LAYERS[check_layer(layer)]).astype(np.int32) for layer in layers}
 
 
 def particle_block(
     frame: Frame,
     centres: np.ndarray,
     degrees: Mapping[str, np.ndarray],
-    counts: Mapping[str, np.ndarray] | None = None,
+    fields: Mapping[str, np.ndarray] | None = None,
 ) -> Block:
-    """Particles as vertex cells with radius, id, type, velocity (if any), and per layer the
-    coordination, the in-network flag (coordination > 0) and the geodesic count (if given)."""
+    """Particles as vertex cells with radius, id, type, velocity (if any), per layer the
+    coordination and the in-network flag (coordination > 0), and the named metric ``fields``
+    (e.g. geodesic_counts_<layer>)."""
     n = frame.n
     data: dict[str, np.ndarray] = {"radius": frame.radii, "id": frame.ids, "type": frame.types}
     if frame.velocities is not None:
@@ -197,8 +199,7 @@ def particle_block(
     for layer, k in degrees.items():
         data[f"coordination_{layer}"] = k
         data[f"in_network_{layer}"] = (k > 0).astype(np.uint8)
-    for layer, value in (counts or {}).items():
-        data[f"geodesic_count_{layer}"] = np.asarray(value)
+    data.update(fields or {})
     cells = np.arange(n, dtype=np.int64)[:, None]
     return Block(pad3(centres), VTK_VERTEX, cells, data)
 

@@ -33,8 +33,13 @@ from .geometry import (
 if TYPE_CHECKING:
     from ..registry import Registry
 
-#: metrics the inspection outputs know how to draw
-DRAWABLE_METRICS = ("geodesic", "voids")
+#: the metric drawn as cells; every other metric is drawn through its per-particle ``fields``
+VOIDS = "voids"
+
+
+def field_name(metric: str, field: str, layer: str) -> str:
+    """Name of the particle array holding ``field`` of ``metric`` on ``layer`` (geodesic_counts_sliding)."""
+    return f"{metric}_{field}_{layer}"
 
 
 @dataclass(frozen=True)
@@ -57,13 +62,13 @@ class Scene:
     segments: Segments
     degrees: dict[str, np.ndarray]
     mu: float | None
-    counts: dict[str, np.ndarray] = field(default_factory=dict)
+    fields: dict[str, np.ndarray] = field(default_factory=dict)
     grids: dict[str, Any] = field(default_factory=dict)
 
     def blocks(self) -> dict[str, Block]:
         """particles, contacts, box and one voids_<layer> block per void grid, in that order."""
         out = {
-            "particles": particle_block(self.frame, self.centres, self.degrees, self.counts),
+            "particles": particle_block(self.frame, self.centres, self.degrees, self.fields),
             "contacts": contact_block(self.frame, self.segments, self.mu),
             "box": box_outline(self.frame.box),
         }
@@ -73,10 +78,13 @@ class Scene:
 
 
 class SceneBuilder:
-    """Builds a :class:`Scene` per frame for the given layers and drawable metrics.
+    """Builds a :class:`Scene` per frame for the given layers and metrics.
 
-    ``metric_options`` are ``{metric: {option: value}}`` as in ``cfntool analyze --option``;
-    ``frame_options`` complete the frames (contacts from geometry, sliding re-classification).
+    ``voids`` is drawn as void cells (its ``grid(frame, layer)``); any other metric must have
+    per-particle ``fields``, drawn as particle arrays :func:`field_name` (the geodesic metric's
+    ``counts`` become ``geodesic_counts_<layer>``). ``metric_options`` are ``{metric: {option:
+    value}}`` as in ``cfntool analyze --option``; ``frame_options`` complete the frames
+    (contacts from geometry, sliding re-classification).
     """
 
     def __init__(
@@ -92,26 +100,21 @@ class SceneBuilder:
         self.layers = tuple(check_layer(layer) for layer in layers)
         if not self.layers:
             raise ValueError("give at least one layer")
-        unknown = sorted(set(metrics) - set(DRAWABLE_METRICS))
-        if unknown:
-            raise ValueError(f"cannot draw metric(s) {', '.join(unknown)}; drawable: {', '.join(DRAWABLE_METRICS)}")
-        options = dict(metric_options or {})
-        stray = sorted(set(options) - set(metrics))
-        if stray:
-            raise ValueError(f"options given for metric(s) not requested: {', '.join(stray)}")
         self.mu = mu
         self.frame_options = frame_options or FrameOptions()
-        self.geodesic = self.voids = None
         if metrics and registry is None:
             from ..plugins import get_host
 
             registry = get_host().registry
-        if "geodesic" in metrics:
-            self.geodesic = plan(registry, ["geodesic"], self.layers, {"geodesic": options.get("geodesic", {})})
-        if "voids" in metrics:
-            (self.voids,) = plan(registry, ["voids"], self.layers, {"voids": options.get("voids", {})})
-            if not callable(getattr(self.voids.metric, "grid", None)):
-                raise ValueError("the registered 'voids' metric has no grid(frame, layer) method to draw")
+        runs = plan(registry, list(metrics), self.layers, metric_options) if metrics else []
+        self.voids = next((run for run in runs if run.name == VOIDS), None)
+        self.field_runs = [run for run in runs if run.name != VOIDS]
+        if self.voids is not None and not callable(getattr(self.voids.metric, "grid", None)):
+            raise ValueError("the registered 'voids' metric has no grid(frame, layer) method to draw")
+        for run in self.field_runs:
+            if not run.metric.fields:
+                raise ValueError(f"metric {run.name!r} has no per-particle fields to draw; drawable: voids and "
+                                 "metrics with fields (e.g. geodesic)")
 
     def build(self, frame: Frame, index: int) -> Scene:
         frame = prepare_frame(frame, self.frame_options)
@@ -124,13 +127,16 @@ class SceneBuilder:
         segments = contact_segments(centres, frame.contacts.pairs, frame.box)
         scene = Scene(frame, Stamp(index, frame.step, frame.time, frame.strain), centres, segments,
                       layer_degrees(frame, self.layers), self.mu)
-        if self.geodesic is not None:
-            result = analyze_frame(frame, index, self.geodesic, FrameOptions(), keep_fields=True)
-            for (_, layer), fields in result.fields.items():
-                if "counts" not in fields:
-                    raise FrameError(f"{frame.source}: the geodesic metric returned no per-particle 'counts'")
-                counts = np.asarray(fields["counts"])
-                scene.counts[layer] = counts.astype(np.float64 if counts.dtype.kind == "f" else np.int64)
+        if self.field_runs:
+            result = analyze_frame(frame, index, self.field_runs, FrameOptions(), keep_fields=True)
+            for (metric, layer), fields in result.fields.items():
+                for name, values in fields.items():
+                    values = np.asarray(values)
+                    if values.ndim not in (1, 2) or values.shape[0] != frame.n:
+                        raise FrameError(f"{frame.source or f'frame {index}'}: field {name!r} of metric {metric!r} "
+                                         f"has shape {values.shape}; expected ({frame.n},) per particle")
+                    kind = np.float64 if values.dtype.kind == "f" else np.int64
+                    scene.fields[field_name(metric, name, layer)] = values.astype(kind)
         if self.voids is not None:
             for layer in self.voids.layers:
                 scene.grids[layer] = self.voids.metric.grid(frame, layer)

@@ -23,7 +23,7 @@ import numpy as np
 from ..frame import LAYERS, ContactState, FrameError
 from .files import atomic_file
 from .geometry import cell_matrix, wrap_into_cell
-from .scene import Scene
+from .scene import Scene, field_name
 
 #: colour of every class the picture uses (the tests look for these)
 COLOURS = {
@@ -146,10 +146,11 @@ def render(
         from matplotlib import colormaps
         from matplotlib.colors import Normalize
 
-        layer = drawn if drawn in scene.counts else "all"  # "all" when geodesic is not per layer
-        if layer not in scene.counts:
-            raise ValueError(f"no geodesic participation for layer {layer!r}; run the geodesic metric on it")
-        counts = np.asarray(scene.counts[layer], dtype=np.float64)
+        name = next((n for n in (field_name("geodesic", "counts", layer) for layer in (drawn, "all"))
+                     if n in scene.fields), None)  # "all" when geodesic is not per layer
+        if name is None:
+            raise ValueError(f"no geodesic participation for layer {drawn!r}; run the geodesic metric on it")
+        counts = np.asarray(scene.fields[name], dtype=np.float64)
         norm = Normalize(0.0, max(float(counts.max()), 1e-12))
         cmap = colormaps[PARTICIPATION_CMAP]
         faces = np.where((counts > 0)[:, None], cmap(norm(counts)), matplotlib.colors.to_rgba(COLOURS["outside"]))

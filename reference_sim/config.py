@@ -163,7 +163,8 @@ def random_configuration(
     inflate = 1.0 + 0.5 * min_gap
     its = _relax_overlaps(pos, radii, side, side, inflate, max_iter)
     if its < 0:
-        raise RuntimeError(f"could not remove overlaps at phi={phi} within {max_iter} FIRE iterations; lower phi or min_gap")
+        raise RuntimeError(f"could not remove overlaps at phi={phi} within {max_iter} FIRE iterations; "
+                           "lower phi or min_gap")
     return Configuration(pos, radii, side, side, 0.0)
 
 

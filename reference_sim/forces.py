@@ -9,19 +9,18 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from .neighbours import interaction_range, pair_vector
 from .resistance import (
     C_XA,
+    C_XG,
     C_YA,
     C_YB11,
     C_YB21,
     C_YG,
     C_YH1,
     C_YH2,
-    C_XG,
     MODE_CONTACT,
     MODE_LUB,
     MODE_NONE,

@@ -81,7 +81,7 @@ class Params:
 
     @classmethod
     def preset(cls, name: str, **overrides: object) -> Params:
-        """Named parameter sets: ``lfdem`` (LF-DEM defaults, lambda_D = 0.05) and ``paper`` (lambda_D = 0.02, mu = 1)."""
+        """Named parameter sets: ``lfdem`` (LF-DEM defaults, lambda_D = 0.05), ``paper`` (lambda_D = 0.02, mu = 1)."""
         presets: dict[str, dict[str, object]] = {
             "lfdem": {},
             "paper": {"repulsive_length": 0.02, "mu": 1.0},

@@ -21,11 +21,10 @@ import numpy as np
 
 from . import integrator as itg
 from .config import Configuration
-from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_FRICTIONLESS, STATE_SLIDING, STATE_STATIC, loads
-from .forces import update_pairs
+from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_FRICTIONLESS, STATE_SLIDING, STATE_STATIC, loads, update_pairs
 from .neighbours import find_pairs, interaction_range
 from .params import Params
-from .resistance import N_STEP, MODE_CONTACT, assemble, static_table
+from .resistance import MODE_CONTACT, N_STEP, assemble, static_table
 from .solver import BlockCholesky, factorize, pcg
 from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
 

@@ -6,7 +6,6 @@ contact = GU(q_cont) + r x (spring + dashpot force). GU terms come from lubricat
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from .resistance import C_XA, C_XG, C_XMS, C_YA, C_YB11, C_YB21, C_YG, C_YMA, C_YMB, C_YMS, MODE_CONTACT, MODE_LUB
@@ -75,7 +74,8 @@ def repulsion_stress(pi, nvec, rr, mode, frep, out):
 @njit(cache=True)
 def contact_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, fspring, with_spring, q, gamma_aff, out):
     """Add sym(d, F_on_i) of contacts: springs (if ``with_spring``) plus the dashpot force of velocities
-    ``q`` (non-affine, (3N,)) plus the affine flow at rate ``gamma_aff`` (u = gamma y e_x, Omega = -gamma/2, LE jump)."""
+    ``q`` (non-affine, (3N,)) plus the affine flow at rate ``gamma_aff`` (u = gamma y e_x, Omega = -gamma/2,
+    Lees-Edwards jump included)."""
     for p in range(pi.shape[0]):
         if mode[p] != MODE_CONTACT:
             continue
@@ -103,7 +103,3 @@ def contact_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, fspring, with_spri
         out[1] += r * 0.5 * (nx * fy + ny * fx)
         out[2] += r * ny * fy
 
-
-def zeros3() -> np.ndarray:
-    """A fresh (xx, xy, yy) accumulator."""
-    return np.zeros(3)

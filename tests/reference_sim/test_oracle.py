@@ -76,9 +76,7 @@ def test_oracle_strain_005_loose(oracle, oracle_params, validation_dir, case_run
     row = run["at_strain_0.05_loose"]
     sim = Simulation(read_lfdem_config(validation_dir / case["config_file"]),
                      oracle_params(oracle["parameters"], run["control"], run["value"]))
-    snap = None
-    for snap in sim.run(strain=row["strain"], output_strain=row["strain"]):
-        pass
+    snap = list(sim.run(strain=row["strain"], output_strain=row["strain"]))[-1]
     assert snap.strain == pytest.approx(row["strain"], abs=1e-12)
     assert snap.shear_rate == pytest.approx(row["shear_rate"], rel=0.02)
     assert snap.viscosity == pytest.approx(row["viscosity"], rel=0.02)

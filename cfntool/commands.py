@@ -10,6 +10,10 @@ import click
 
 def register_host_commands(cli: click.Group) -> None:
     from .demo import demo
+    from .output.commands import register as register_output
+    from .sweep_commands import figures, sweep
 
     cli.add_command(demo)
-    from .output.commands import register as register_output; register_output(cli)  # noqa: E702, I001
+    cli.add_command(sweep)
+    cli.add_command(figures)
+    register_output(cli)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import logging
 from collections.abc import Iterator
 from typing import Any
 
@@ -17,7 +18,8 @@ def dask_client(scheduler: str, workers: int = 1) -> Iterator[Any]:
         raise RuntimeError("dask.distributed is not installed: pip install 'cfntool[distributed]'") from exc
     if scheduler == "local":
         with LocalCluster(
-            n_workers=max(1, workers), threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=max(1, workers), threads_per_worker=1, processes=True, dashboard_address=None,
+            silence_logs=logging.ERROR,
         ) as cluster, Client(cluster) as client:
             yield client
     else:

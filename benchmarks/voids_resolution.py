@@ -6,12 +6,13 @@ finer cells against 1 - (network disc area) / (box area); then the cost at N = 5
 and N = 20000 against contact detection on the same frame (the baseline). Prints the tables
 and writes docs/performance_voids.md.
 
-Frames: by default relaxed bidisperse disc packings (cfntool.synthetic.disc_packing, radii 1
-and 1.4, random Lees-Edwards offsets), contacts within a small gap, split at random into
-non-sliding / sliding with several non-sliding fractions (sparse to dense networks). With
-``--traj PATH`` the frames come from any trajectory the registry reads instead.
+Frames: bidisperse disc packings (cfntool.synthetic.disc_packing, radii 1 and 1.4, random
+Lees-Edwards offsets) relaxed until overlap-free, contacts within a small gap, split at random
+into non-sliding / sliding with several non-sliding fractions (sparse to dense networks: a
+null model without force chains); and, with ``--traj PATH`` (repeatable), frames of any
+trajectory the registry reads, e.g. the bundled simulator's ``sim:phi=0.78,stress=10,strain=2``.
 
-    .venv/bin/python benchmarks/voids_resolution.py [--frames 8] [--traj PATH --layer nonsliding]
+    .venv/bin/python benchmarks/voids_resolution.py [--frames 24] [--traj PATH --skip-strain 0.5] [--no-packings]
 """
 
 from __future__ import annotations
@@ -85,16 +86,22 @@ def split_contacts(packs: list, p_nonsliding: float) -> list[Frame]:
 
 
 def trajectory_frames(path: str, fmt: str | None, contact_tol: float | None, mu: float | None,
-                      frames: int) -> list[Frame]:
-    """Up to ``frames`` frames evenly spread over a trajectory read through the registry."""
+                      frames: int, skip_strain: float | None) -> list[Frame]:
+    """Up to ``frames`` frames evenly spread over a trajectory read through the registry,
+    leaving out frames with strain below ``skip_strain``."""
     from cfntool.analysis import prepare_frame
     from cfntool.plugins import get_host
     from cfntool.sources import SourceOptions, open_source
 
     source = open_source(path, SourceOptions(format=fmt, contact_tol=contact_tol, mu=mu), get_host().registry)
-    picks = np.unique(np.linspace(0, len(source.indices) - 1, min(frames, len(source.indices))).astype(int))
-    chosen = [source.indices[k] for k in picks]
-    return [prepare_frame(f, source.frame_options) for f in source.trajectory.frames(chosen)]
+    usable = source.indices
+    if skip_strain is not None:  # one streamed pass for the strains, then read only the chosen frames
+        strains = [f.strain for f in source.trajectory.frames(usable)]
+        usable = [k for k, strain in zip(usable, strains) if strain >= skip_strain]
+    if not usable:
+        raise ValueError(f"{path}: no frame with strain >= {skip_strain}")
+    picks = np.unique(np.linspace(0, len(usable) - 1, min(frames, len(usable))).astype(int))
+    return [prepare_frame(f, source.frame_options) for f in source.trajectory.frames([usable[k] for k in picks])]
 
 
 def per_frame_cost(fn: Callable[[], object], repeat: int) -> float:
@@ -215,10 +222,13 @@ def table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--traj", help="trajectory to study instead of synthetic packings (any registered format)")
+    ap.add_argument("--traj", action="append", default=[],
+                    help="trajectory to study as well (any registered format, sim: specs too); repeatable")
+    ap.add_argument("--no-packings", action="store_true", help="study only the --traj trajectories")
     ap.add_argument("--format", help="reader name for --traj (default: recognised from the file)")
     ap.add_argument("--contact-tol", type=float, help="derive contacts from geometry where --traj has none")
     ap.add_argument("--mu", type=float, help="re-classify sliding contacts of --traj with this friction coefficient")
+    ap.add_argument("--skip-strain", type=float, help="leave out frames of --traj with strain below this")
     ap.add_argument("--layer", default="nonsliding", help="layer studied with --traj [nonsliding]")
     ap.add_argument("--frames", type=int, default=8, help="frames (packings) per setting [8]")
     ap.add_argument("--n", type=int, default=500, help="particles per synthetic packing [500]")
@@ -227,12 +237,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--out", default="docs/performance_voids.md", help="markdown fragment to write")
     args = ap.parse_args(argv)
 
-    if args.traj:
-        frames = trajectory_frames(args.traj, args.format, args.contact_tol, args.mu, args.frames)
-        settings = [(f"{args.traj} ({len(frames)} frames), layer {args.layer}", args.layer, frames)]
-    else:
+    settings = []
+    if not args.no_packings:
         packs = packings(args.n, args.phi, args.frames)
-        settings = [(f"p_nonsliding = {p}", "nonsliding", split_contacts(packs, p)) for p in NONSLIDING_FRACTIONS]
+        settings += [(f"p_nonsliding = {p}", "nonsliding", split_contacts(packs, p)) for p in NONSLIDING_FRACTIONS]
+    for path in args.traj:
+        frames = trajectory_frames(path, args.format, args.contact_tol, args.mu, args.frames, args.skip_strain)
+        settings.append((f"{path} ({len(frames)} frames), layer {args.layer}", args.layer, frames))
 
     md = [
         "# Performance and resolution of the voids metric",
@@ -241,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         f"Command: `{' '.join([os.path.relpath(sys.executable), *sys.argv])}`",
         "",
     ]
-    if not args.traj:
+    if not args.no_packings:
         worst = max(max_overlap(p, r, b) for p, r, b, _ in packs)
         md += [
             f"Frames: {args.frames} relaxed bidisperse packings per setting (N = {args.n}, radii 1 and 1.4, "

@@ -153,6 +153,41 @@ def test_pvd_reads_back_with_pyvista(tmp_path, series, trajectory):
     assert not list(path.parent.glob("**/.tmp-*"))
 
 
+def test_frame_without_contacts_in_a_series(tmp_path, trajectory):
+    import pyvista as pv
+    from vtkmodules.vtkIOHDF import vtkHDFReader
+
+    from cfntool import Contacts
+
+    frames = list(trajectory[:3])
+    f = frames[1]
+    frames[1] = Frame(f.positions, f.radii, f.box, contacts=Contacts.empty(2), strain=f.strain)
+    builder = SceneBuilder(["sliding"])
+    series = [(s.blocks(), s.stamp) for s in (builder.build(f, k) for k, f in enumerate(frames))]
+    assert series[1][0]["contacts"].n_cells == 0
+    write_vtkhdf(tmp_path / "e.vtkhdf", iter(series))
+    write_pvd(tmp_path / "e.pvd", iter(series))
+    reader = vtkHDFReader()
+    reader.SetFileName(str(tmp_path / "e.vtkhdf"))
+    pvd = pv.get_reader(str(tmp_path / "e.pvd"))
+    for step, (blocks, stamp) in enumerate(series):
+        reader.SetStep(step)
+        reader.Update()
+        pvd.set_active_time_value(stamp.strain)
+        from_pvd = pvd.read()
+        for i, name in enumerate(blocks):
+            assert_same_dataset(reader.GetOutputDataObject(0).GetPartition(i, 0), blocks[name], f"{step} {name}")
+            if blocks[name].n_cells:
+                assert_same_dataset(from_pvd[i], blocks[name], f"pvd {step} {name}")
+    # pyvista gives cell-less PolyData a vertex per point when reading; VTK's reader shows the file as written
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
+
+    xml = vtkXMLPolyDataReader()
+    xml.SetFileName(str(tmp_path / "e" / "contacts_000001.vtp"))
+    xml.Update()
+    assert_same_dataset(xml.GetOutput(), series[1][0]["contacts"], "pvd empty contacts")
+
+
 def test_every_frame_needs_the_same_arrays(tmp_path, series):
     blocks, stamp = series[0]
     changed = dict(blocks)

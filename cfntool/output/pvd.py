@@ -32,8 +32,9 @@ def to_pyvista(block: Block) -> Any:
     m, k = block.cells.shape
     if block.is_polydata:
         flat = np.hstack([np.full((m, 1), k, np.int64), block.cells]).ravel()
-        key = "verts" if block.cell_type == VTK_VERTEX else "lines"
-        mesh = pv.PolyData(block.points, **{key: flat})
+        mesh = pv.PolyData()  # built empty: PolyData(points) alone would add a vertex per point
+        mesh.points = block.points
+        setattr(mesh, "verts" if block.cell_type == VTK_VERTEX else "lines", flat)
     else:
         mesh = pv.UnstructuredGrid({block.cell_type: block.cells}, block.points)
     for name, values in block.point_data.items():

@@ -1,16 +1,22 @@
 """Temporal VTKHDF 2.x writer (our own, on h5py): one file, one dataset with time steps.
 
 Layout: ``/VTKHDF`` is a PartitionedDataSetCollection (Version 2.2) with one block per
-drawn object (particles, contacts, box, voids_<layer>), each a PolyData (vertex and line
-cells) or an UnstructuredGrid (quads, hexahedra) with its own ``Steps`` group; all blocks share
-the step count and time values, and ``/VTKHDF/Assembly`` links them by name. Data of every
-step is appended to flat datasets; ``Steps`` holds the offsets that slice one step out.
+drawn object (particles, contacts, box, voids_<layer>), each an UnstructuredGrid (vertex,
+line, quad or hexahedron cells) with its own ``Steps`` group; all blocks share the step
+count and time values, and ``/VTKHDF/Assembly`` links them by name. Data of every step is
+appended to flat datasets; ``Steps`` holds the offsets that slice one step out.
+
+Why UnstructuredGrid for vertices and lines too: VTK 9.7's vtkHDFReader misplaces the cell
+offsets of a temporal PolyData step that follows a step without cells (a frame with no
+contacts, a layer with no void cell); it does so with files from VTK's own vtkHDFWriter too.
+Its UnstructuredGrid path reads the same sequences correctly.
 
 Static data is stored once: an array (or the points, or the topology) equal to the one of
 the previous step is not written again, its offset is repeated. A topology change appends
-a new "part" (NumberOfPoints, NumberOfCells, ... and the cell arrays); the reader locates a
-step's cell offsets at CellOffsets + PartOffsets, which is why a part is appended exactly
-when the topology (or the point count) changes.
+a new "part" (NumberOfPoints, NumberOfCells, Types, Offsets, Connectivity); the reader
+locates a step's cell offsets from CellOffsets and PartOffsets (each part's Offsets has one
+extra entry), which is why a part is appended exactly when the topology or the point count
+changes, and repeated otherwise.
 
 Appends are buffered and written as large contiguous slabs (flushed every ~64 MiB), so
 memory stays bounded while writes stay big. The file is written under a temporary name and
@@ -30,12 +36,10 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..frame import FrameError
-from .geometry import VTK_LINE, VTK_VERTEX, Block
+from .geometry import Block
 from .scene import Stamp, choose_time
 
 VERSION = (2, 2)
-POLY_TOPOLOGIES = ("Vertices", "Lines", "Polygons", "Strips")
-TOPOLOGY_OF = {VTK_VERTEX: "Vertices", VTK_LINE: "Lines"}
 FLUSH_BYTES = 64 << 20
 CHUNK_BYTES = 1 << 20
 
@@ -101,11 +105,10 @@ class _Array:
 
 
 class _BlockWriter:
-    """One block (PolyData or UnstructuredGrid) of the collection and its step offsets."""
+    """One UnstructuredGrid block of the collection and its step offsets."""
 
     def __init__(self, writer: VTKHDFWriter, group: Any, first: Block) -> None:
         self.writer, self.group = writer, group
-        self.polydata = first.is_polydata
         self.cell_type = first.cell_type
         self.point_names = list(first.point_data)
         self.cell_names = list(first.cell_data)
@@ -113,17 +116,12 @@ class _BlockWriter:
         self.points = _Array(col("Points"))
         self.point_arrays = {k: _Array(col(k, "PointData")) for k in self.point_names}
         self.cell_arrays = {k: _Array(col(k, "CellData")) for k in self.cell_names}
-        self.n_points = col("NumberOfPoints")
-        topologies = POLY_TOPOLOGIES if self.polydata else ("",)
-        self.topology = {t: {k: col(k, t) for k in ("NumberOfCells", "NumberOfConnectivityIds", "Offsets",
-                                                    "Connectivity")} for t in topologies}
-        if not self.polydata:
-            self.types = col("Types")
-        self.cells_written = dict.fromkeys(topologies, 0)
-        self.ids_written = dict.fromkeys(topologies, 0)
-        self.parts = 0
+        self.topology = {k: col(k) for k in ("NumberOfPoints", "NumberOfCells", "NumberOfConnectivityIds", "Types",
+                                             "Offsets", "Connectivity")}
+        self.cells_written = self.ids_written = self.parts = 0
+        self.part = self.part_cells = self.part_ids = 0
         self.last_topology: tuple[int, np.ndarray] | None = None
-        self.steps: dict[str, list[Any]] = {k: [] for k in ("PartOffsets", "PointOffsets", "CellOffsets",
+        self.steps: dict[str, list[int]] = {k: [] for k in ("PartOffsets", "PointOffsets", "CellOffsets",
                                                             "ConnectivityIdOffsets")}
         self.point_offsets: dict[str, list[int]] = {k: [] for k in self.point_names}
         self.cell_offsets: dict[str, list[int]] = {k: [] for k in self.cell_names}
@@ -150,36 +148,33 @@ class _BlockWriter:
             self.cell_offsets[name].append(array.put(np.asarray(block.cell_data[name])))
 
     def _write_topology(self, block: Block) -> None:
+        """Append a part when the cells or the point count change; else repeat the last part."""
         last = self.last_topology
-        same = last is not None and last[0] == block.n_points and np.array_equal(last[1], block.cells)
-        if not same:
-            self.part_start = {t: (self.cells_written[t], self.ids_written[t]) for t in self.topology}
-            self.part = self.parts
+        if last is None or last[0] != block.n_points or not np.array_equal(last[1], block.cells):
+            self.part, self.part_cells, self.part_ids = self.parts, self.cells_written, self.ids_written
+            m, k = block.cells.shape
+            top = self.topology
+            top["NumberOfPoints"].append(np.array([block.n_points], np.int64))
+            top["NumberOfCells"].append(np.array([m], np.int64))
+            top["NumberOfConnectivityIds"].append(np.array([m * k], np.int64))
+            top["Types"].append(np.full(m, block.cell_type, np.uint8))
+            top["Offsets"].append(np.arange(m + 1, dtype=np.int64) * k)
+            top["Connectivity"].append(block.cells.astype(np.int64, copy=False).ravel())
             self.parts += 1
-            self.n_points.append(np.array([block.n_points], np.int64))
-            own = TOPOLOGY_OF.get(block.cell_type, "") if self.polydata else ""
-            for topo, cols in self.topology.items():
-                cells = block.cells if topo == own else np.zeros((0, block.cells.shape[1]), np.int64)
-                m, k = cells.shape
-                cols["NumberOfCells"].append(np.array([m], np.int64))
-                cols["NumberOfConnectivityIds"].append(np.array([m * k], np.int64))
-                cols["Offsets"].append(np.arange(m + 1, dtype=np.int64) * k)
-                cols["Connectivity"].append(cells.astype(np.int64, copy=False).ravel())
-                self.cells_written[topo] += m
-                self.ids_written[topo] += m * k
-            if not self.polydata:
-                self.types.append(np.full(block.n_cells, block.cell_type, np.uint8))
+            self.cells_written += m
+            self.ids_written += m * k
             self.last_topology = (block.n_points, block.cells.copy())
         self.steps["PartOffsets"].append(self.part)
-        self.steps["CellOffsets"].append([self.part_start[t][0] for t in self.topology])
-        self.steps["ConnectivityIdOffsets"].append([self.part_start[t][1] for t in self.topology])
+        self.steps["CellOffsets"].append(self.part_cells)
+        self.steps["ConnectivityIdOffsets"].append(self.part_ids)
 
     def finish(self, values: np.ndarray) -> None:
         steps = self.group.create_group("Steps")
         steps.attrs["NSteps"] = len(values)
         steps.create_dataset("Values", data=values)
         for name, rows in self.steps.items():
-            steps.create_dataset(name, data=np.asarray(rows, dtype=np.int64))
+            data = np.asarray(rows, dtype=np.int64)
+            steps.create_dataset(name, data=data[:, None] if name in ("CellOffsets", "ConnectivityIdOffsets") else data)
         steps.create_dataset("NumberOfParts", data=np.ones(len(values), np.int64))
         for group_name, offsets in (("PointDataOffsets", self.point_offsets), ("CellDataOffsets", self.cell_offsets)):
             group = steps.create_group(group_name)
@@ -223,7 +218,7 @@ class VTKHDFWriter:
             for index, (name, block) in enumerate(blocks.items()):
                 group = self.root.create_group(name, track_order=True)
                 group.attrs["Version"] = np.array(VERSION, np.int64)
-                group.attrs.create("Type", np.bytes_("PolyData" if block.is_polydata else "UnstructuredGrid"))
+                group.attrs.create("Type", np.bytes_("UnstructuredGrid"))
                 group.attrs["Index"] = index
                 self.assembly[name] = _soft_link(f"/VTKHDF/{name}")
                 self.blocks[name] = _BlockWriter(self, group, block)

@@ -1,36 +1,137 @@
-"""`cfntool demo`: the main job end to end on embedded defaults, into one output directory."""
+"""`cfntool demo`: the main job end to end on embedded defaults, into one output directory.
+
+A short stress-controlled reference simulation above the shear-thickening onset, the analysis
+with every built-in metric, plots and a ParaView time series. Rerunning reuses a finished
+trajectory (and resumes an interrupted one).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
+
+#: N = 500 at phi_A = 0.78 and sigma = 10 eta0 gdot0 (thickened), 1 strain unit: ~1.5 min on one core
+DEMO = {"n": 500, "phi": 0.78, "stress": 10.0, "strain": 1.0, "output_strain": 0.02, "skip_strain": 0.2}
+QUICK = {"n": 100, "phi": 0.76, "stress": 10.0, "strain": 0.1, "output_strain": 0.01, "skip_strain": 0.02}
+LAYERS = ("nonsliding", "sliding", "frictional")
 
 
 @click.command()
 @click.option("--out", "out_dir", default="demo_out", show_default=True, type=click.Path(file_okay=False),
               help="Output directory.")
+@click.option("--quick", is_flag=True, help="A tiny run (N = 100, 0.1 strain) for smoke tests.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
-def demo(out_dir: str, quiet: bool) -> None:
-    """Make a short trajectory, analyse it with every built-in metric, write plots and VTK.
+def demo(out_dir: str, quick: bool, quiet: bool) -> None:
+    """Simulate, analyse with every built-in metric, and write plots and VTK.
 
-    Writes OUT/trajectory.h5md, OUT/summary.json, OUT/frames.csv.
+    \b
+    OUT/trajectory.h5md      the reference simulation (N = 500, phi_A = 0.78, sigma = 10 eta0 gdot0)
+    OUT/summary.json         means and standard errors per metric and layer
+    OUT/frames.csv           one row per frame
+    OUT/timeseries.png       viscosity, coordination, geodesic index and voids against strain
+    OUT/snapshot.png         the last frame: network and void domains
+    OUT/vtk/trajectory.vtkhdf   the time series for ParaView (File > Open, press play)
     """
-    from .analysis import analyze, plan
+    from cfntool_plugins.h5md import H5MDTrajectory
+    from cfntool_plugins.refsim import SimSpec, run_to_h5md, strain_bar
+
+    from .analysis import FrameOptions, analyze, plan
+    from .cli import progress_bar
     from .plugins import get_host
     from .results import format_summary, write_results
-    from .synthetic import sheared_trajectory
 
+    setup = QUICK if quick else DEMO
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    spec = SimSpec(phi=setup["phi"], stress=setup["stress"], n=setup["n"], strain=setup["strain"],
+                   output_strain=setup["output_strain"], preset="paper")
+    path = out / "trajectory.h5md"
+    click.echo(f"demo 1/4: simulate N = {spec.n}, phi_A = {spec.phi}, sigma = {spec.stress} eta0 gdot0, "
+               f"{spec.strain} strain -> {path}")
+    with strain_bar(spec.strain, quiet) as bar:
+        run_to_h5md(spec, path, progress=bar.progress)
+    trajectory = H5MDTrajectory(path)
+
     registry = get_host().registry
-    trajectory_path = out / "trajectory.h5md"
-    click.echo("demo: synthetic sheared disc packing (N = 300, phi = 0.78, 12 frames) -> " + str(trajectory_path))
-    synthetic = sheared_trajectory(n=300, phi=0.78, frames=12)
-    registry.writer_for(str(trajectory_path)).write(iter(synthetic), trajectory_path, metadata=synthetic.metadata)
-    source = registry.resolve_reader(str(trajectory_path)).open(str(trajectory_path))
-    runs = plan(registry, sorted(registry.metrics), ["nonsliding", "sliding", "frictional"])
-    result = analyze(source, runs)
-    summary = write_results(result, out, {"source": {"path": str(trajectory_path), "format": "h5md"}})
+    builtin = sorted(name for name, (_, dist) in _metric_origins(registry).items() if dist == "cfntool")
+    click.echo(f"demo 2/4: analyse with {', '.join(builtin)} on {', '.join(LAYERS)} "
+               f"(frames after strain {setup['skip_strain']})")
+    runs = plan(registry, builtin, LAYERS)
+    options = FrameOptions(skip_strain=setup["skip_strain"])
+    with progress_bar(len(trajectory), quiet, desc="analyze") as bar:
+        result = analyze(trajectory, runs, options=options, progress=bar.update)
+    summary = write_results(result, out, {"source": {"path": str(path), "format": "h5md",
+                                                     "metadata": trajectory.metadata}},
+                            {"mu": trajectory.metadata.get("mu")})
     if not quiet:
         click.echo(format_summary(summary))
-    click.echo(f"demo: wrote {out}/summary.json and {out}/frames.csv")
+
+    click.echo("demo 3/4: plots -> timeseries.png, snapshot.png")
+    plot_timeseries(result, out / "timeseries.png")
+    _snapshot(trajectory, out / "snapshot.png")
+
+    click.echo("demo 4/4: ParaView time series -> vtk/trajectory.vtkhdf")
+    _vtk(trajectory, out / "vtk" / "trajectory.vtkhdf", quiet)
+    click.echo(f"demo: done; see {out}/")
+
+
+def _metric_origins(registry: Any) -> dict[str, tuple[str, str]]:
+    return {name: origin for (kind, name), origin in registry.origins.items() if kind == "metric"}
+
+
+def plot_timeseries(result: Any, path: Path) -> None:
+    """Viscosity, mean coordination, geodesic index and void domains against strain."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from .atomic import atomic_path
+
+    frames = result.frames
+    strain = np.array([f.strain for f in frames])
+    fig = Figure(figsize=(7, 8), layout="constrained")
+    axes = fig.subplots(4, 1, sharex=True)
+    axes[0].plot(strain, [f.observables.get("viscosity", np.nan) for f in frames], color="k")
+    axes[0].set_ylabel(r"$\eta_r = \eta/\eta_0$")
+    panels = [("edges", "mean_coordination", "contacts per particle"), ("geodesic", "index", "geodesic index"),
+              ("voids", "void_domains", "void domains")]
+    for ax, (metric, quantity, label) in zip(axes[1:], panels):
+        for layer in ("nonsliding", "sliding"):
+            key = (metric, layer)
+            if frames and key in frames[0].values:
+                ax.plot(strain, [f.values[key][quantity] for f in frames], label=layer)
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8)
+    axes[-1].set_xlabel(r"strain $\gamma$")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+
+
+def _snapshot(trajectory: Any, path: Path) -> None:
+    from .output.scene import SceneBuilder
+    from .output.snapshot import render, save_snapshot
+
+    scene = SceneBuilder(["nonsliding", "sliding"], mu=trajectory.metadata.get("mu"), metrics=["voids"]).build(
+        trajectory[-1], len(trajectory) - 1)
+    save_snapshot(render(scene, void_layer="nonsliding"), path)
+
+
+def _vtk(trajectory: Any, path: Path, quiet: bool) -> None:
+    from .cli import progress_bar
+    from .output.scene import SceneBuilder
+    from .output.vtkhdf import write_vtkhdf
+
+    builder = SceneBuilder(list(LAYERS), mu=trajectory.metadata.get("mu"), metrics=["geodesic", "voids"])
+    with progress_bar(len(trajectory), quiet, desc="vtk") as bar:
+
+        def scenes() -> Any:
+            for k, frame in enumerate(trajectory):
+                scene = builder.build(frame, k)
+                yield scene.blocks(), scene.stamp
+                bar.update(1)
+
+        write_vtkhdf(path, scenes(), {"source": str(path), "layers": ",".join(LAYERS)})

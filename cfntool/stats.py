@@ -6,7 +6,8 @@ blocks of B = 2^l frames; the standard error of the block means rises with l unt
 are longer than the correlation time, then plateaus. The level is chosen by the criterion of
 Lee, Needs & Towler (Phys. Rev. B 84, 245117, 2011): the smallest B with
 B^3 > 2 N (SE_l / SE_0)^4. Series too short to meet it get the largest estimate among levels
-with at least ``MIN_BLOCKS`` blocks (the conservative choice).
+with at least ``MIN_BLOCKS`` blocks (the conservative choice). The result is never below
+the naive standard error.
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ def block_stderr(values: np.ndarray) -> np.ndarray:
     first = np.where(ok.any(axis=0), ok.argmax(axis=0), -1)
     fallback = se.max(axis=0)
     chosen = np.take_along_axis(se, np.maximum(first, 0)[None, ...], axis=0)[0]
-    return np.where(first >= 0, chosen, fallback)
+    # correlations only make the error larger: never report less than the naive estimate
+    return np.maximum(np.where(first >= 0, chosen, fallback), se[0])
 
 
 def summarize(values: np.ndarray) -> dict[str, object]:

@@ -273,7 +273,7 @@ def open_sim(path: str, **_: Any) -> Any:
     spec = parse_sim_spec(path)
     out = cache_dir() / f"{spec.key()}.h5md"
     if not out.exists():
-        with _strain_bar(spec.strain, quiet=False) as bar:
+        with strain_bar(spec.strain, quiet=False) as bar:
             run_to_h5md(spec, out, progress=bar.progress)
     traj = H5MDTrajectory(out)
     traj.path = path
@@ -281,7 +281,7 @@ def open_sim(path: str, **_: Any) -> Any:
 
 
 # -- the command ------------------------------------------------------------------------------------
-class _strain_bar:
+class strain_bar:
     """tqdm over strain units with steps/s and the current viscosity."""
 
     def __init__(self, total: float, quiet: bool) -> None:
@@ -297,7 +297,7 @@ class _strain_bar:
         self.done = strain_done
         self.bar.set_postfix(steps_s=f"{info['steps_per_s']:.0f}", eta_r=f"{info['viscosity']:.4g}", refresh=False)
 
-    def __enter__(self) -> _strain_bar:
+    def __enter__(self) -> strain_bar:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -342,7 +342,7 @@ def simulate(phi: float | None, stress: float | None, rate: float | None, n: int
         return
     if Path(out).exists() and not no_resume:
         raise click.ClickException(f"{out} exists and is complete; remove it or pass --no-resume to overwrite")
-    with _strain_bar(strain, quiet) as bar:
+    with strain_bar(strain, quiet) as bar:
         run_to_h5md(spec, out, resume=not no_resume, progress=bar.progress)
     if not quiet:
         click.echo(f"wrote {out}")

@@ -31,3 +31,10 @@ def test_summarize_arrays_and_undefined_frames():
     assert s["mean"] == [3.0, 4.0] and s["n"] == 2
     assert summarize(np.array([2.0]))["stderr"] != summarize(np.array([2.0]))["stderr"]  # NaN with one sample
     assert summarize(np.zeros((0,)))["n"] == 0
+
+
+def test_never_below_the_naive_error():
+    """A lone spike dropped by the halving (odd length) must not give a zero error."""
+    x = np.array([0, 0, 0, 0, 0, 0, 0, 0, 0.04])
+    naive = x.std(ddof=1) / 3.0
+    assert block_stderr(x) >= naive > 0

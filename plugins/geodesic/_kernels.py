@@ -70,16 +70,17 @@ def canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queu
             rdep[x] = rdep[a] + 1
         d1 = seen[x] + 1
         for e in range(indptr[x], indptr[x + 1]):
+            # branch-free discovery (the outcome is unpredictable); queue has one spare slot
             w = indices[e]
             sw = seen[w]
-            if sw < mark:
-                seen[w] = d1
+            new = np.int64(sw < mark)
+            queue[tail] = w
+            tail += new
+            seen[w] = sw + new * (d1 - sw)
+            pw = parent[w]
+            parent[w] = pw + new * (x - pw)
+            if sw == d1 and _key_less(x, pw, info, rdep):
                 parent[w] = x
-                queue[tail] = w
-                tail += 1
-            elif sw == d1:
-                if _key_less(x, parent[w], info, rdep):
-                    parent[w] = x
     return tail
 
 
@@ -99,18 +100,20 @@ def bfs_sigma(indptr, indices, u, mark, seen, sigma, succ, queue):
         head += 1
         d1 = seen[x] + 1
         sx = sigma[x]
+        ahead = np.int64(0)
         for e in range(indptr[x], indptr[x + 1]):
             w = indices[e]
             sw = seen[w]
-            if sw < mark:
-                seen[w] = d1
-                sigma[w] = sx
-                queue[tail] = w
-                tail += 1
-                succ[x] = mark
-            elif sw == d1:
-                sigma[w] += sx
-                succ[x] = mark
+            new = np.int64(sw < mark)
+            nxt = new | np.int64(sw == d1)
+            queue[tail] = w
+            tail += new
+            seen[w] = sw + new * (d1 - sw)
+            sg = sigma[w]
+            sigma[w] = sx if new else sg + nxt * sx
+            ahead |= nxt
+        if ahead:
+            succ[x] = mark
     return tail
 
 
@@ -126,52 +129,49 @@ def _bfs(indptr, indices, u, mark, seen, queue):
         d1 = seen[x] + 1
         for e in range(indptr[x], indptr[x + 1]):
             w = indices[e]
-            if seen[w] < mark:
-                seen[w] = d1
-                queue[tail] = w
-                tail += 1
+            sw = seen[w]
+            new = np.int64(sw < mark)
+            queue[tail] = w
+            tail += new
+            seen[w] = sw + new * (d1 - sw)
     return tail
 
 
 @njit(cache=True, inline="always")
-def _settle(indptr, indices, w, keep, invariant, parent, sub, cand, mark, seen, sigma, delta, counts, weight):
-    """Reverse-sweep step at node w: its kept endpoints below (plus ``keep`` for itself) go to
-    counts[w] and up the tree (or, for ``invariant``, up the DAG in proportion to sigma).
+def _settle_tree(w, keep, parent, sub, cand, mark, counts, weight):
+    """Reverse-sweep step at w in T_u: w's kept endpoints below (plus ``keep`` for w itself) go
+    to counts[w] and to its parent. Leaves sub[w] = 0 for the next source; flags the parent."""
+    s = sub[w] + keep
+    sub[w] = 0
+    p = parent[w]
+    cand[p] = mark
+    counts[w] += weight * s
+    sub[p] += s
 
-    Leaves ``sub`` / ``delta`` of w at 0 for the next source; marks w's parent as having a child.
-    """
-    if invariant:
-        dw = delta[w] + keep
-        delta[w] = 0.0
-        if dw != 0.0:
-            counts[w] += weight * dw
-            dp = seen[w] - 1
-            f = dw / sigma[w]
-            for e in range(indptr[w], indptr[w + 1]):
-                q = indices[e]
-                if seen[q] == dp:
-                    delta[q] += sigma[q] * f
-    else:
-        s = sub[w] + keep
-        sub[w] = 0
-        p = parent[w]
-        cand[p] = mark
-        if s:
-            counts[w] += weight * s
-            sub[p] += s
+
+@njit(cache=True, inline="always")
+def _settle_dag(indptr, indices, w, keep, seen, sigma, delta, counts, weight):
+    """Reverse-sweep step at w in the BFS DAG: w's expected visits by uniform geodesics to kept
+    endpoints go to counts[w] and to its predecessors in proportion to sigma. Leaves delta[w] = 0."""
+    dw = delta[w] + keep
+    delta[w] = 0.0
+    counts[w] += weight * dw
+    dp = seen[w] - 1
+    f = dw / sigma[w]
+    for e in range(indptr[w], indptr[w + 1]):  # branch-free: non-predecessors get + 0
+        q = indices[e]
+        delta[q] += (sigma[q] * f) * (seen[q] == dp)
 
 
 @njit(cache=True, inline="always")
 def _settle_root(u, invariant, sub, delta, counts, weight):
-    """Count the source itself (on every kept path from it); returns its number of kept pairs."""
+    """Count the source itself, which lies on every kept path from it."""
     if invariant:
-        c = delta[u]
+        counts[u] += weight * delta[u]
         delta[u] = 0.0
     else:
-        c = sub[u]
+        counts[u] += weight * sub[u]
         sub[u] = 0
-    counts[u] += weight * c
-    return c
 
 
 @njit(cache=True)
@@ -190,7 +190,7 @@ def _work(n):
     return (
         np.full(n, -1, np.int64),
         np.full(n, -1, np.int64),
-        np.empty(n, np.int32),
+        np.empty(n + 1, np.int32),
         np.empty(n, np.int32),
         np.empty(n, np.int64),
         np.empty(n, np.int32),
@@ -200,118 +200,138 @@ def _work(n):
     )
 
 
-@njit(cache=True)
-def exact(indptr, indices, lab, comp_ptr, invariant, counts, pairs_out):
-    """Exact index of every component: returns (total, n_kept), adds per-node counts to ``counts``
-    (float64; whole numbers for the ChemNetworks rule).
+def _make_exact(invariant):
+    """The exact kernel for one variant (``invariant`` is a compile-time constant in it)."""
 
-    Sources are streamed in node order. When v is an endpoint candidate of T_u (a leaf; for
-    ``invariant`` a sink of the BFS DAG) and v > u, bit (v, u) of a lower-triangular bit matrix
-    records it; at source v the pair is kept if u is a candidate of T_v too. One reverse sweep
-    over the BFS order finds the leaves (children come first), applies the rule and adds the
-    kept endpoints below each node to its count. The first rows of ``pairs_out`` receive kept
-    pairs while room lasts.
-    """
-    n = indptr.shape[0] - 1
-    ncomp = comp_ptr.shape[0] - 1
-    maxm = 0
-    for c in range(ncomp):
-        maxm = max(maxm, comp_ptr[c + 1] - comp_ptr[c])
-    off = _triangle_offsets(maxm)
-    bits = np.zeros(off[maxm], np.uint64)
-    seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
-    total = 0
-    n_kept = 0
-    cap = pairs_out.shape[0]
-    mark = 0
-    one = np.uint64(1)
-    for c in range(ncomp):
-        base = comp_ptr[c]
-        m = comp_ptr[c + 1] - base
-        if m < 2:
-            continue
-        bits[: off[m]] = 0
-        for u in range(base, base + m):
-            if invariant:
-                nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
-            else:
-                nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
-            lu = u - base
-            row = off[lu]
-            for k in range(nvis - 1, 0, -1):
-                w = queue[k]
-                keep = 0
-                if cand[w] != mark:
+    @njit(cache=True)
+    def exact(indptr, indices, lab, comp_ptr, counts, pairs_out):
+        """Exact index of every component: returns (total, n_kept), adds per-node counts to ``counts``
+        (float64; whole numbers for the ChemNetworks rule).
+
+        Sources are streamed in node order. When v is an endpoint candidate of T_u (a leaf; for
+        ``invariant`` a sink of the BFS DAG) and v > u, bit (v, u) of a lower-triangular bit matrix
+        records it; at source v the pair is kept if u is a candidate of T_v too. One reverse sweep
+        over the BFS order finds the leaves (children come first), applies the rule and adds the
+        kept endpoints below each node to its count. The first rows of ``pairs_out`` receive kept
+        pairs while room lasts.
+        """
+        n = indptr.shape[0] - 1
+        ncomp = comp_ptr.shape[0] - 1
+        maxm = 0
+        for c in range(ncomp):
+            maxm = max(maxm, comp_ptr[c + 1] - comp_ptr[c])
+        off = _triangle_offsets(maxm)
+        bits = np.zeros(off[maxm] + (maxm >> 6) + 1, np.uint64)  # padded: rows are read past their end
+        seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
+        total = 0
+        n_kept = 0
+        cap = pairs_out.shape[0]
+        mark = 0
+        one = np.uint64(1)
+        for c in range(ncomp):
+            base = comp_ptr[c]
+            m = comp_ptr[c + 1] - base
+            if m < 2:
+                continue
+            bits[: off[m]] = 0
+            for u in range(base, base + m):
+                if invariant:
+                    nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
+                else:
+                    nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
+                lu = u - base
+                row = off[lu]
+                for k in range(nvis - 1, 0, -1):
+                    w = queue[k]
                     lw = w - base
-                    if lw > lu:
+                    candidate = cand[w] != mark
+                    if candidate and lw > lu:
                         bits[off[lw] + (lu >> 6)] |= one << np.uint64(lu & 63)
-                    elif (bits[row + (lw >> 6)] >> np.uint64(lw & 63)) & one:
-                        keep = 1
+                    # read bit (u, w) unconditionally; it only counts for candidates w < u
+                    hit = np.int64((bits[row + (lw >> 6)] >> np.uint64(lw & 63)) & one)
+                    keep = hit * np.int64(candidate) * np.int64(lw < lu)
+                    if keep:
                         if n_kept < cap:
                             pairs_out[n_kept, 0] = w
                             pairs_out[n_kept, 1] = u
                         n_kept += 1
                         total += seen[w] - mark + 1
-                _settle(indptr, indices, w, keep, invariant, parent, sub, cand, mark, seen, sigma, delta, counts, 1.0)
-            _settle_root(u, invariant, sub, delta, counts, 1.0)
-            mark = seen[queue[nvis - 1]] + 1
-    return total, n_kept
+                    if invariant:
+                        _settle_dag(indptr, indices, w, keep, seen, sigma, delta, counts, 1.0)
+                    else:
+                        _settle_tree(w, keep, parent, sub, cand, mark, counts, 1.0)
+                _settle_root(u, invariant, sub, delta, counts, 1.0)
+                mark = seen[queue[nvis - 1]] + 1
+        return total, n_kept
+
+    return exact
 
 
-@njit(cache=True)
-def source_totals(indptr, indices, lab, sources, invariant, weights, counts):
-    """S(u) = sum of (d(u, v) + 1) over the kept pairs (u, v), for each u in ``sources``.
+def _make_source_totals(invariant):
+    """The bit-matrix-free per-source kernel for one variant."""
 
-    No bit matrix: whether u is an endpoint candidate of T_v is read off the trees (or BFS) of
-    u's neighbours x: u has a child x in T_v iff d(x, v) = d(u, v) + 1 and P(x, v) starts x, u
-    (for ``invariant``: u is no sink of the BFS from v iff some x has d(x, v) = d(u, v) + 1).
-    ``counts`` receives weights[i] times the participation counts of source i's kept paths.
-    Returns (S, K) as int64 arrays, K(u) = number of kept pairs (u, v). Summed over all sources
-    both are twice the exact answers.
-    """
-    n = indptr.shape[0] - 1
-    seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
-    seen2, _, queue2, parent2, info2, rdep2, _, _, _ = _work(n)
-    branch = np.empty(n, np.int32)
-    blocked = np.full(n, -1, np.int64)  # blocked[v] == mark: u is no endpoint candidate of T_v
-    out = np.zeros(sources.shape[0], np.int64)
-    nk = np.zeros(sources.shape[0], np.int64)
-    mark = 0
-    mark2 = 0
-    for i in range(sources.shape[0]):
-        u = sources[i]
-        if invariant:
-            nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
-        else:
-            nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
-        for e in range(indptr[u], indptr[u + 1]):
-            x = indices[e]
+    @njit(cache=True)
+    def source_totals(indptr, indices, lab, sources, weights, counts):
+        """S(u) = sum of (d(u, v) + 1) over the kept pairs (u, v), for each u in ``sources``.
+
+        No bit matrix: whether u is an endpoint candidate of T_v is read off the trees (or BFS) of
+        u's neighbours x: u has a child x in T_v iff d(x, v) = d(u, v) + 1 and P(x, v) starts x, u
+        (for ``invariant``: u is no sink of the BFS from v iff some x has d(x, v) = d(u, v) + 1).
+        ``counts`` receives weights[i] times the participation counts of source i's kept paths.
+        Returns (S, K) as int64 arrays, K(u) = number of kept pairs (u, v). Summed over all sources
+        both are twice the exact answers.
+        """
+        n = indptr.shape[0] - 1
+        seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
+        seen2, _, queue2, parent2, info2, rdep2, _, _, _ = _work(n)
+        branch = np.empty(n, np.int32)
+        blocked = np.full(n, -1, np.int64)  # blocked[v] == mark: u is no endpoint candidate of T_v
+        out = np.zeros(sources.shape[0], np.int64)
+        nk = np.zeros(sources.shape[0], np.int64)
+        mark = 0
+        mark2 = 0
+        for i in range(sources.shape[0]):
+            u = sources[i]
             if invariant:
-                nv2 = _bfs(indptr, indices, x, mark2, seen2, queue2)
-                for k in range(nv2):
-                    v = queue2[k]
-                    if seen2[v] - mark2 == seen[v] - mark + 1:
-                        blocked[v] = mark
+                nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
             else:
-                nv2 = canonical_tree(indptr, indices, lab, x, mark2, seen2, parent2, info2, rdep2, queue2)
-                for k in range(1, nv2):
-                    v = queue2[k]
-                    p = parent2[v]
-                    branch[v] = v if p == x else branch[p]
-                    if branch[v] == u and seen2[v] - mark2 == seen[v] - mark + 1:
-                        blocked[v] = mark
-            mark2 = seen2[queue2[nv2 - 1]] + 1
-        s_u = 0
-        for k in range(nvis - 1, 0, -1):
-            w = queue[k]
-            keep = 0
-            if cand[w] != mark and blocked[w] != mark:
-                keep = 1
-                nk[i] += 1
-                s_u += seen[w] - mark + 1
-            _settle(indptr, indices, w, keep, invariant, parent, sub, cand, mark, seen, sigma, delta, counts,
-                    weights[i])
-        _settle_root(u, invariant, sub, delta, counts, weights[i])
-        out[i] = s_u
-        mark = seen[queue[nvis - 1]] + 1
-    return out, nk
+                nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
+            for e in range(indptr[u], indptr[u + 1]):
+                x = indices[e]
+                if invariant:
+                    nv2 = _bfs(indptr, indices, x, mark2, seen2, queue2)
+                    for k in range(nv2):
+                        v = queue2[k]
+                        if seen2[v] - mark2 == seen[v] - mark + 1:
+                            blocked[v] = mark
+                else:
+                    nv2 = canonical_tree(indptr, indices, lab, x, mark2, seen2, parent2, info2, rdep2, queue2)
+                    for k in range(1, nv2):
+                        v = queue2[k]
+                        p = parent2[v]
+                        branch[v] = v if p == x else branch[p]
+                        if branch[v] == u and seen2[v] - mark2 == seen[v] - mark + 1:
+                            blocked[v] = mark
+                mark2 = seen2[queue2[nv2 - 1]] + 1
+            s_u = 0
+            for k in range(nvis - 1, 0, -1):
+                w = queue[k]
+                keep = 0
+                if cand[w] != mark and blocked[w] != mark:
+                    keep = 1
+                    nk[i] += 1
+                    s_u += seen[w] - mark + 1
+                if invariant:
+                    _settle_dag(indptr, indices, w, keep, seen, sigma, delta, counts, weights[i])
+                else:
+                    _settle_tree(w, keep, parent, sub, cand, mark, counts, weights[i])
+            _settle_root(u, invariant, sub, delta, counts, weights[i])
+            out[i] = s_u
+            mark = seen[queue[nvis - 1]] + 1
+        return out, nk
+
+    return source_totals
+
+
+exact_tree, exact_dag = _make_exact(False), _make_exact(True)
+totals_tree, totals_dag = _make_source_totals(False), _make_source_totals(True)

@@ -138,10 +138,12 @@ def geodesic_exact(
     pairs = np.zeros((0 if low_memory else max_pairs, 2), np.int64)
     if low_memory:
         sources = np.arange(n, dtype=np.int64)
-        s, nk = k.source_totals(g.indptr, g.indices, g.order, sources, invariant, np.full(n, 0.5), counts)
+        totals = k.totals_dag if invariant else k.totals_tree
+        s, nk = totals(g.indptr, g.indices, g.order, sources, np.full(n, 0.5), counts)
         total, n_kept = int(s.sum()) // 2, int(nk.sum()) // 2
     else:
-        total, n_kept = k.exact(g.indptr, g.indices, g.order, g.comp_ptr, invariant, counts, pairs)
+        exact = k.exact_dag if invariant else k.exact_tree
+        total, n_kept = exact(g.indptr, g.indices, g.order, g.comp_ptr, counts, pairs)
     if not invariant:
         counts = np.rint(counts).astype(np.int64)
     kept = None
@@ -183,8 +185,8 @@ def geodesic_sampled(
     n_small = int(np.searchsorted(g.sizes, samples, side="right"))
     start = int(g.comp_ptr[n_small])
     counts = np.zeros(n)
-    total, n_kept = k.exact(g.indptr, g.indices, g.order, g.comp_ptr[: n_small + 1], invariant, counts,
-                            np.zeros((0, 2), np.int64))
+    exact = k.exact_dag if invariant else k.exact_tree
+    total, n_kept = exact(g.indptr, g.indices, g.order, g.comp_ptr[: n_small + 1], counts, np.zeros((0, 2), np.int64))
     total, n_kept = float(total), float(n_kept)
     var = 0.0
     pool = n - start
@@ -192,7 +194,8 @@ def geodesic_sampled(
         rng = np.random.default_rng(seed)
         sources = start + np.sort(rng.choice(pool, size=samples, replace=False)).astype(np.int64)
         w = pool / (2.0 * samples)
-        s, nk = k.source_totals(g.indptr, g.indices, g.order, sources, invariant, np.full(samples, w), counts)
+        totals = k.totals_dag if invariant else k.totals_tree
+        s, nk = totals(g.indptr, g.indices, g.order, sources, np.full(samples, w), counts)
         total += w * float(s.sum())
         n_kept += w * float(nk.sum())
         var = (pool / 2.0) ** 2 * (1.0 - samples / pool) * float(np.var(s, ddof=1)) / samples

@@ -151,7 +151,8 @@ touching, random forces (a third at the Coulomb limit), built in memory before t
 Timed end to end from frames to files: scenes (drawn cell, half-segments, coordination per layer for
 {",".join(LAYERS)}, mobilisation) plus writing. VTKHDF: cfntool's h5py writer, uncompressed, best of
 {args.repeat}; PVD: pyvista .vtp/.vtu per block and frame (zlib), one run. Goal: <= 2 s for
-20 000 x 50 as VTKHDF.
+20 000 x 50 as VTKHDF. The VM is shared with other jobs: absolute times vary by up to 2x between
+runs (the ratio in the last column is measured in the same run).
 
 {table}
 """

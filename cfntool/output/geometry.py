@@ -110,10 +110,8 @@ def box_outline(box: Box) -> Block:
         corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64)
         edges = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])
     else:
-        corners = np.array(list(itertools.product((0, 1), repeat=3)), dtype=np.float64)
-        bits = corners.astype(np.int64) @ np.array([4, 2, 1])
-        edges = np.array([[a, b] for a, b in itertools.combinations(range(8), 2)
-                          if bin(int(bits[a] ^ bits[b])).count("1") == 1])
+        corners = np.array(list(itertools.product((0, 1), repeat=3)), dtype=np.float64)  # corner k = bits of k
+        edges = np.array([[a, b] for a, b in itertools.combinations(range(8), 2) if a ^ b in (1, 2, 4)])
     return Block(pad3(box.origin + corners @ h.T), VTK_LINE, edges.astype(np.int64))
 
 

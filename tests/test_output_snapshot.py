@@ -11,7 +11,7 @@ from matplotlib.colors import to_rgb
 from cfntool import Box, Contacts, Frame, FrameError, Metric, Registry
 from cfntool.network import degrees
 from cfntool.output.scene import SceneBuilder
-from cfntool.output.snapshot import COLOURS, VOID_ALPHA, render, save_snapshot, union_layer, void_colour
+from cfntool.output.snapshot import COLOURS, VOID_ALPHA, render, render_into, save_snapshot, union_layer, void_colour
 from cfntool.synthetic import sheared_trajectory
 from cfntool_plugins.voids import Voids
 
@@ -102,3 +102,17 @@ def test_union_layer():
     assert union_layer(["nonsliding", "sliding"]) == "frictional"
     assert union_layer(["sliding"]) == "sliding"
     assert union_layer(["all", "sliding"]) == "all"
+
+
+def test_render_into_an_existing_axes_panel(tmp_path):
+    from matplotlib.figure import Figure
+
+    frame = sheared_trajectory(n=80, phi=0.72, frames=1)[0]
+    fig = Figure(figsize=(8, 4))
+    left, right = fig.subplots(1, 2)
+    assert render_into(left, frame, layers=("nonsliding",), void_layer="nonsliding",
+                       metric_options={"voids": {"cell": 1.5}}) is None
+    assert render_into(right, frame, layers=("sliding",)) is None
+    assert len(left.collections) == 3 and len(right.collections) == 2  # voids, discs, contacts
+    fig.savefig(tmp_path / "panels.png")
+    assert (tmp_path / "panels.png").stat().st_size > 1000

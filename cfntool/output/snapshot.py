@@ -8,22 +8,22 @@ colour per domain. Everything lives in the drawn cell (the sheared parallelogram
 Lees-Edwards box, see :mod:`cfntool.output.geometry`): discs, void cells and bonds that
 cross a periodic face are drawn with their lattice images and clipped to the cell, so a disc
 cut by the box edge shows on both sides and a crossing bond shows as two half-segments.
-Lengths are in units of a, the smallest particle radius of the frame. Agg backend, no screen.
+Lengths are in units of a, the smallest particle radius of the frame. Agg rendering, no screen.
 """
 
 from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from ..frame import LAYERS, ContactState, FrameError
+from ..frame import LAYERS, ContactState, Frame, FrameError
 from .files import atomic_file
 from .geometry import cell_matrix, wrap_into_cell
-from .scene import Scene, field_name
+from .scene import Scene, SceneBuilder, field_name
 
 #: colour of every class the picture uses (the tests look for these)
 COLOURS = {
@@ -83,12 +83,55 @@ def render(
     dpi: int = 150,
     legend: bool = True,
 ) -> Any:
-    """The matplotlib Figure of ``scene`` (a 2D frame); see the module docstring."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
+    """The matplotlib Figure of ``scene`` (a 2D frame) with legend and, for participation, a
+    colour bar; see the module docstring. A bare matplotlib Figure (no pyplot, no GUI backend):
+    it renders with Agg and never needs a display."""
     from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(size, size), dpi=dpi, layout="constrained")
+    fig.patch.set_facecolor("white")
+    ax = fig.add_subplot()
+    handles, mappable = draw(ax, scene, color=color, layers=layers, void_layer=void_layer)
+    if mappable is not None:
+        fig.colorbar(mappable, ax=ax, shrink=0.8, label="geodesic participation count")
+    if legend:
+        fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
+    return fig
+
+
+def render_into(
+    ax: Any,
+    frame: Frame,
+    *,
+    color: str = "network",
+    layers: Sequence[str] = ("nonsliding", "sliding"),
+    void_layer: str | None = None,
+    mu: float | None = None,
+    metric_options: Mapping[str, Mapping[str, Any]] | None = None,
+    index: int = 0,
+) -> Any:
+    """Draw a raw ``frame`` into an existing Axes (for multi-panel figures): runs the voids
+    metric on ``void_layer`` and, for ``color="participation"``, the geodesic metric on the
+    drawn network. Returns the participation colour mapping (or None) for a colour bar."""
+    network = union_layer(layers)
+    metrics = (["geodesic"] if color == "participation" else []) + (["voids"] if void_layer else [])
+    builder = SceneBuilder(list(dict.fromkeys([network, *([void_layer] if void_layer else [])])), mu=mu,
+                           metrics=metrics, metric_options=metric_options)
+    _, mappable = draw(ax, builder.build(frame, index), color=color, layers=layers, void_layer=void_layer)
+    return mappable
+
+
+def draw(
+    ax: Any,
+    scene: Scene,
+    *,
+    color: str = "network",
+    layers: Sequence[str] = ("nonsliding", "sliding"),
+    void_layer: str | None = None,
+) -> tuple[list[Any], Any]:
+    """Draw ``scene`` into ``ax``; returns the legend handles and the participation colour
+    mapping (None for ``color="network"``)."""
+    from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Polygon
 
@@ -104,9 +147,6 @@ def render(
     origin = box.origin
     corners = origin + np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64) @ h.T
 
-    fig = Figure(figsize=(size, size), dpi=dpi, layout="constrained")
-    fig.patch.set_facecolor("white")
-    ax = fig.add_subplot()
     ax.set_aspect("equal")
     cell = Polygon(corners / a, closed=True, facecolor="none", edgecolor=COLOURS["outline"], linewidth=1.0, zorder=5)
     ax.add_patch(cell)
@@ -144,7 +184,8 @@ def render(
         mappable = None
     else:
         from matplotlib import colormaps
-        from matplotlib.colors import Normalize
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import Normalize, to_rgba
 
         name = next((n for n in (field_name("geodesic", "counts", layer) for layer in (drawn, "all"))
                      if n in scene.fields), None)  # "all" when geodesic is not per layer
@@ -153,9 +194,9 @@ def render(
         counts = np.asarray(scene.fields[name], dtype=np.float64)
         norm = Normalize(0.0, max(float(counts.max()), 1e-12))
         cmap = colormaps[PARTICIPATION_CMAP]
-        faces = np.where((counts > 0)[:, None], cmap(norm(counts)), matplotlib.colors.to_rgba(COLOURS["outside"]))
+        faces = np.where((counts > 0)[:, None], cmap(norm(counts)), to_rgba(COLOURS["outside"]))
         faces = faces[owners]
-        mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+        mappable = ScalarMappable(norm=norm, cmap=cmap)
         handles.append(Patch(facecolor=COLOURS["outside"], edgecolor="k", label="no geodesic"))
     diameters = 2.0 * frame.radii[owners] / a
     discs = EllipseCollection(diameters, diameters, np.zeros_like(diameters), units="xy", offsets=positions / a,
@@ -192,11 +233,7 @@ def render(
     ax.set_ylabel("y / a  (gradient)")
     strain = "" if np.isnan(frame.strain) else f", strain {frame.strain:.4g}"
     ax.set_title(f"frame {scene.stamp.index}{strain}  (a = {a:g}, smallest radius)", fontsize=9)
-    if mappable is not None:
-        fig.colorbar(mappable, ax=ax, shrink=0.8, label="geodesic participation count")
-    if legend:
-        fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
-    return fig
+    return handles, mappable
 
 
 def save_snapshot(fig: Any, path: str | os.PathLike) -> None:

@@ -36,7 +36,7 @@ def test_builtins_load_through_entry_points():
     assert {p["name"] for p in info["plugins"]} >= {"edges", "h5md"}
 
 
-def test_inline_plugin_registers_reader_writer_metric():
+def test_inline_plugin_registers_reader_writer_metric(tmp_path):
     def readers(registry):
         registry.add_reader(ReaderSpec(name="fake", open=lambda p, **_: None, patterns=("*.fake",)))
 
@@ -50,7 +50,8 @@ def test_inline_plugin_registers_reader_writer_metric():
     assert host.register(module("mine", cfntool_register_readers=readers, cfntool_register_writers=writers,
                                 cfntool_register_metrics=metrics), "mine")
     reg = host.registry
-    assert reg.resolve_reader("x.fake").name == "fake" and reg.writer_for("y.FAKE").name == "fake"
+    (tmp_path / "x.fake").write_text("")
+    assert reg.resolve_reader(str(tmp_path / "x.fake")).name == "fake" and reg.writer_for("y.FAKE").name == "fake"
     assert reg.metric("count") is Count and reg.origins[("metric", "count")] == ("mine", "(inline)")
 
 

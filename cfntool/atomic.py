@@ -22,10 +22,12 @@ def partial_path(path: str | os.PathLike) -> Path:
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path; on success rename it to ``path``, on error delete it."""
+    """Yield a temporary path in the same directory; on success rename it to ``path``, on error
+    delete it. The temporary name ends like ``path`` (``.tmp-PID-NAME``), so writers that pick
+    the format from the extension (pyvista, meshio, matplotlib) still do."""
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    tmp = final.with_name(f".tmp-{os.getpid()}-{final.name}")
     try:
         yield tmp
         os.replace(tmp, final)

@@ -183,6 +183,22 @@ class Box:
                 shifts[:, axis] = k.astype(np.int64)
         return pos, shifts
 
+    def reduced(self) -> Box:
+        """The same lattice with every tilt brought within half a box length of zero.
+
+        Lees-Edwards offsets grow without bound under shear; the reduced box has the same
+        images but its cell is the least sheared one (|xy| <= Lx/2, ...).
+        """
+        h = self.matrix
+        for col in range(1, self.dimension):
+            for row in range(col - 1, -1, -1):
+                if self.periodic[row]:
+                    h[:, col] -= np.round(h[row, col] / self.lengths[row]) * h[:, row]
+        tilt = [h[0, 1]] if self.dimension == 2 else [h[0, 1], h[0, 2], h[1, 2]]
+        if np.array_equal(tilt, self.tilt):
+            return self
+        return Box(self.lengths, self.origin, self.periodic, tilt)
+
     def min_periodic_length(self) -> float:
         """Shortest edge among the periodic axes (inf when none is periodic)."""
         lens = [length for length, p in zip(self.lengths, self.periodic) if p]

@@ -103,3 +103,12 @@ def test_layers_select_states():
     assert len(c.layer_pairs("all")) == 3
     with pytest.raises(ValueError, match="unknown layer 'static'; known layers: nonsliding, sliding"):
         c.mask("static")
+
+
+def test_reduced_box_has_the_same_images():
+    box = Box.lees_edwards([10.0, 8.0], 27.0)
+    red = box.reduced()
+    assert red.shear_offset == -3.0 and red.lengths.tolist() == [10.0, 8.0]
+    d = np.array([[3.0, 7.5], [-9.0, 2.0], [4.4, -7.9]])
+    assert np.allclose(box.minimum_image(d), red.minimum_image(d))
+    assert Box([5.0, 5.0]).reduced() == Box([5.0, 5.0])

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_file
+from ..atomic import atomic_path
 from .geometry import Block
 from .scene import Scene
 
@@ -105,5 +105,5 @@ def export_scene(scene: Scene, path: str | os.PathLike, file_format: str | None 
         file_format = DEFAULT_FORMATS.get(path.suffix.lower())
     mesh = scene_mesh(scene, gmsh=file_format == "gmsh")
     options = {"data_format": "XML"} if file_format == "xdmf" else {}
-    with atomic_file(path) as tmp:
+    with atomic_path(path) as tmp:
         meshio.write(tmp, mesh, file_format=file_format, **options)

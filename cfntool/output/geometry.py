@@ -74,15 +74,8 @@ class Block:
 
 # -- the drawn cell -----------------------------------------------------------------------------
 def cell_matrix(box: Box) -> np.ndarray:
-    """Lattice vectors (columns, d x d) of the drawn cell: the box matrix with every tilt
-    brought within half a box length by subtracting whole lattice vectors."""
-    h = box.matrix.copy()
-    d = box.dimension
-    for col in range(1, d):
-        for row in reversed(range(col)):
-            if box.periodic[row]:
-                h[:, col] -= np.round(h[row, col] / h[row, row]) * h[:, row]
-    return h
+    """Lattice vectors (columns, d x d) of the drawn cell: the least sheared cell of the lattice."""
+    return box.reduced().matrix
 
 
 def wrap_into_cell(positions: np.ndarray, box: Box, h: np.ndarray | None = None) -> np.ndarray:

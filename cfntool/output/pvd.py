@@ -18,9 +18,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ..atomic import write_text
+from ..atomic import atomic_path, write_text
 from ..frame import FrameError
-from .files import atomic_file
 from .geometry import VTK_VERTEX, Block
 from .scene import Stamp, choose_time
 
@@ -70,7 +69,7 @@ class PVDWriter:
                 mesh.field_data["frame" if key == "index" else key] = np.array([getattr(stamp, key)])
             ext = ".vtp" if block.is_polydata else ".vtu"
             final = self.data_dir / f"{name}_{stamp.index:06d}{ext}"
-            with atomic_file(final) as tmp:
+            with atomic_path(final) as tmp:
                 mesh.save(tmp, binary=True, compression=self.compression)
             self.entries.append((position, name, f"{self.data_dir.name}/{final.name}"))
         self.stamps.append(stamp)

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..frame import LAYERS, ContactState, Frame, FrameError
-from .files import atomic_file
 from .geometry import cell_matrix, wrap_into_cell
 from .scene import Scene, SceneBuilder, field_name
 
@@ -238,5 +238,5 @@ def draw(
 
 def save_snapshot(fig: Any, path: str | os.PathLike) -> None:
     """Save ``fig`` to ``path`` (format from the name), atomically."""
-    with atomic_file(path) as tmp:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp)

@@ -149,13 +149,20 @@ def run_point(spec: SweepSpec, phi: float, sigma: float, out: str | Path) -> str
                                        "viscosity": info["viscosity"], "steps_per_s": info["steps_per_s"]})
             last[0] = time.monotonic()
 
+    started = time.process_time()
     trajectory_path = run_to_h5md(sim, where / "run.h5md", progress=report)
+    simulated = time.process_time()
     registry = get_host().registry
     runs = plan(registry, list(spec.metrics), list(spec.layers),
                 {k: dict(v) for k, v in spec.metric_options.items()})
-    result = analyze(H5MDTrajectory(trajectory_path), runs, options=FrameOptions(skip_strain=spec.skip_strain))
-    write_results(result, where, {"point": {"phi": phi, "sigma": sigma}, "sweep": spec.name,
-                                  "source": {"path": str(trajectory_path), "format": "h5md"}})
+    trajectory = H5MDTrajectory(trajectory_path)
+    result = analyze(trajectory, runs, options=FrameOptions(skip_strain=spec.skip_strain))
+    steps = int(sum(f.observables.get("steps", 0) for f in trajectory))
+    cost = {"simulate_cpu_s": simulated - started, "analyze_cpu_s": time.process_time() - simulated,
+            "steps": steps, "note": "CPU seconds of this process; a resumed run counts only its last part"}
+    write_results(result, where, {"point": {"phi": phi, "sigma": sigma}, "sweep": spec.name, "cost": cost,
+                                  "source": {"path": str(trajectory_path), "format": "h5md"}},
+                  {"mu": trajectory.metadata.get("mu")})
     write_json(progress_file, {"strain": spec.strain, "total": spec.strain, "done": True})
     return str(summary_path)
 

@@ -13,7 +13,7 @@ import numpy as np
 from .frame import Box, Contacts, ContactState, Frame, FrameError
 
 
-def _with_ghosts(positions: np.ndarray, box: Box, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
+def with_ghosts(positions: np.ndarray, box: Box, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
     """Wrapped positions plus ghost images within ``cutoff`` of each periodic face.
 
     Returns (points, owner): owner[k] is the index of the original particle behind point k.
@@ -49,7 +49,7 @@ def candidate_pairs(positions: np.ndarray, box: Box, cutoff: float) -> np.ndarra
             f"contact cut-off {cutoff:g} is not below half the shortest periodic box length "
             f"{box.min_periodic_length():g}: images would be ambiguous"
         )
-    points, owner = _with_ghosts(positions, box, cutoff)
+    points, owner = with_ghosts(positions, box, cutoff)
     found = cKDTree(points).query_pairs(cutoff, output_type="ndarray")
     i, j = owner[found[:, 0]], owner[found[:, 1]]
     keep = i != j

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cfntool.contacts import _with_ghosts
+from cfntool.contacts import with_ghosts
 from cfntool.frame import Box, Frame
 from cfntool.network import degrees
 
@@ -133,7 +133,7 @@ def void_grid(
     The VTK writer draws ``labels`` (0 = occupied) on the grid given by shape, origin and
     cell_size.
     """
-    box = _reduced(frame.box)
+    box = frame.box.reduced()
     d = box.dimension
     conn = _check_connectivity(connectivity, d)
     if rule not in RULES:
@@ -168,22 +168,6 @@ def _check_connectivity(connectivity: int | None, d: int) -> int:
     if int(connectivity) not in CONNECTIVITY[d]:
         raise ValueError(f"connectivity {connectivity} is not valid in {d}D; expected one of {CONNECTIVITY[d]}")
     return int(connectivity)
-
-
-def _reduced(box: Box) -> Box:
-    """The same lattice with every tilt reduced to within half a box length of zero.
-
-    Lees-Edwards offsets often grow without bound; reducing them keeps images within one box.
-    """
-    h = box.matrix
-    for col in range(1, box.dimension):
-        for row in range(col - 1, -1, -1):
-            if box.periodic[row]:
-                h[:, col] -= np.round(h[row, col] / box.lengths[row]) * h[:, row]
-    tilt = [h[0, 1]] if box.dimension == 2 else [h[0, 1], h[0, 2], h[1, 2]]
-    if np.array_equal(tilt, box.tilt):
-        return box
-    return Box(box.lengths, box.origin, box.periodic, tilt)
 
 
 def _in_grid(idx: np.ndarray, rel: np.ndarray, box: Box, shape: tuple[int, ...]) -> np.ndarray:
@@ -221,7 +205,7 @@ def _overlap_cells(
     """
     if positions.shape[0] == 0:
         return np.zeros(0, np.int64)
-    points, owner = _with_ghosts(positions, box, float(radii.max()))
+    points, owner = with_ghosts(positions, box, float(radii.max()))
     r = radii[owner]
     rel = points - box.origin
     n = np.asarray(shape)

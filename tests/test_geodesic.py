@@ -280,23 +280,47 @@ def test_sampled_with_all_sources_is_exact(variant: str) -> None:
     np.testing.assert_allclose(r.counts, exact.counts, rtol=1e-12, atol=1e-9)
 
 
+@pytest.fixture(scope="module")
+def cfn() -> tuple[int, np.ndarray]:
+    """A small CFN: 400 bidisperse discs at area fraction 0.8 relaxed to no overlap; contacts are
+    the 600 closest pairs (mean degree 3), found from geometry."""
+    from cfntool.contacts import candidate_pairs, find_contacts, separations
+    from cfntool.synthetic import disc_packing, relax
+
+    pos, radii, box = disc_packing(400, 0.8, seed=3)
+    pos = relax(pos, radii, box, iterations=1500, step=0.5)
+    pairs = candidate_pairs(pos, box, 3.4)
+    gaps = np.linalg.norm(separations(pos, pairs, box), axis=1) / radii[pairs].sum(axis=1) - 1
+    tol = max(float(np.sort(gaps)[599]), 0.0)
+    return 400, find_contacts(pos, radii, box, tol)
+
+
 @pytest.mark.parametrize("variant", ["chemnetworks", "invariant"])
-def test_sampled_is_unbiased(variant: str) -> None:
+@pytest.mark.parametrize("pilot", [None, 0])
+def test_sampled_is_unbiased(cfn, variant: str, pilot: int | None) -> None:
     """Mean over seeds lies within a few standard errors of the exact total; z-scores ~ N(0, 1)."""
-    rng = np.random.default_rng(11)
-    n = 400
-    pts = rng.random((n, 2))
-    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
-    e = np.argwhere(np.triu(d < 0.065, 1))  # mean degree ~5: a giant component and small ones
+    n, e = cfn
     exact = geodesic_exact(e, n, variant)
-    runs = [geodesic_sampled(e, n, samples=24, of=variant, seed=s) for s in range(300)]
+    runs = [geodesic_sampled(e, n, samples=40, of=variant, seed=s, pilot=pilot) for s in range(300)]
     est = np.array([r.total for r in runs])
     se = np.array([r.total_stderr for r in runs])
     assert abs(est.mean() - exact.total) < 4 * est.std(ddof=1) / np.sqrt(len(est))
     z = (est - exact.total) / se
-    assert 0.7 < z.std() < 1.5
+    assert 0.8 < z.std() < 1.35
+    assert np.mean(np.abs(z) > 2) < 0.12
+    assert se.mean() == pytest.approx(est.std(), rel=0.25)
     counts = np.mean([r.counts for r in runs], axis=0)
     assert abs(counts.sum() - exact.counts.sum()) < 4 * est.std(ddof=1) / np.sqrt(len(est))
+    kept = np.mean([r.n_kept for r in runs])
+    assert kept == pytest.approx(exact.n_kept, rel=0.05)
+
+
+def test_weighted_sampling_beats_uniform(cfn) -> None:
+    n, e = cfn
+    exact = geodesic_exact(e, n).total
+    spread = {pilot: np.std([geodesic_sampled(e, n, 40, seed=s, pilot=pilot).total for s in range(100)]) / exact
+              for pilot in (None, 0)}
+    assert spread[None] < 0.6 * spread[0]
 
 
 def test_label_dependence_on_grid() -> None:

@@ -79,7 +79,7 @@ def test_self_loops_and_duplicates_are_dropped_with_a_note(group, tmp_path) -> N
         ("# N=3\n0 1.5\n", (), ":2: expected an edge 'i j'"),
         ("# N=abc\n0 1\n", (), ":1: header '# N=<n>' needs an integer"),
         ("0 1\n", (), "number of nodes is unknown"),
-        ("0 1\n", ("--variant", "sampled", "--samples", "1", "--n", "2"), "--samples must be >= 2"),
+        ("0 1\n", ("--variant", "sampled", "--samples", "1", "--n", "2"), "--samples must be >= 2 and --pilot >= 0"),
     ],
 )
 def test_errors_name_file_and_line(group, tmp_path, text, args, message) -> None:

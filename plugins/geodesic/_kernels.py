@@ -2,20 +2,23 @@
 
 Graphs arrive as CSR arrays (``indptr``, ``indices``, int32) whose nodes are renumbered for
 memory locality and grouped by connected component (``comp_ptr``: component c holds nodes
-comp_ptr[c] .. comp_ptr[c+1]-1). ``lab[x]`` is the original label of node x: the only thing
-the chosen-path rule looks at, so every answer is the answer on the original labels.
+comp_ptr[c] .. comp_ptr[c+1]-1). ``rank[x]`` is the rank of node x's original label within
+its component: the only thing the chosen-path rule looks at, so every answer is the answer
+on the original labels.
 
-The chosen path P(u, v) minimises sum_{x in P} 2^lab[x] over the shortest u-v paths. Its
+The chosen path P(u, v) minimises sum_{x in P} 2^rank[x] over the shortest u-v paths. Its
 prefixes are chosen paths, so the paths from u form a tree T_u, built here by BFS: the parent
 of a node is its predecessor of smallest key. Keys are compared without big integers through
 the *record chain* of a path: the vertices whose label exceeds every label after them. Two
 paths from u compare as their record chains do, lexicographically (docs/geodesic.md proves
-it). Each node stores ``rp`` (its nearest ancestor with a larger label; the root u counts as
-+infinity) and ``rdep`` (its depth in the tree of ``rp`` links), so a comparison lifts both
-nodes to where their chains part.
+it). Each node x has one word ``info[x] = rank << 42 | rdep << 21 | rp``: rp is its nearest
+ancestor of larger rank (the root counts as +infinity) and rdep its depth in the tree of rp
+links, so a comparison lifts both nodes to where their chains part, one load per step.
 
 Visited marks: ``seen[x] - mark`` is the BFS level of x when ``seen[x] >= mark``; each search
-takes a fresh ``mark`` above every value written before, so nothing is reset between sources.
+takes a fresh ``mark`` above every value written before, so nothing is reset between sources
+(until the int32 marks would overflow). Discovery is written without branches: whether a
+neighbour is new is unpredictable, and mispredictions dominated the running time.
 """
 
 from __future__ import annotations
@@ -23,36 +26,34 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-LOW = 0xFFFFFFFF
-ROOT = np.int64(0x7FFFFFFF) << 32  # info of the root: a label above every label
+BITS = 21
+FIELD = (1 << BITS) - 1
+HIGH = ~np.int64((1 << (2 * BITS)) - 1)  # the rank field of an info word
+MAX_RANK = FIELD  # components must have fewer nodes than this
+MARK_LIMIT = 2**31 - 2
 
 
 @njit(cache=True, inline="always")
-def _key_less(x, y, info, rdep):
+def _key_less(x, y, info):
     """True if the chosen path to x has a smaller key than the one to y (same level, x != y)."""
-    while rdep[x] > rdep[y]:
-        x = info[x] & LOW
-    while rdep[y] > rdep[x]:
-        y = info[y] & LOW
     ix = info[x]
     iy = info[y]
-    while (ix & LOW) != (iy & LOW):
-        ix = info[ix & LOW]
-        iy = info[iy & LOW]
-    return ix < iy  # the labels, in the high bits, decide
+    while ((ix >> BITS) & FIELD) > ((iy >> BITS) & FIELD):
+        ix = info[ix & FIELD]
+    while ((iy >> BITS) & FIELD) > ((ix >> BITS) & FIELD):
+        iy = info[iy & FIELD]
+    while (ix & FIELD) != (iy & FIELD):
+        ix = info[ix & FIELD]
+        iy = info[iy & FIELD]
+    return ix < iy  # the ranks, in the high bits, decide
 
 
 @njit(cache=True)
-def canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue):
-    """Build T_u: parent links, nodes in BFS order in queue[:n]; returns n.
-
-    ``info[x] = lab[x] << 32 | rp[x]`` packs a node's label with its record parent, the
-    nearest ancestor of larger label, so one load serves each step of a chain walk.
-    """
+def canonical_tree(indptr, indices, u, mark, seen, parent, info, queue):
+    """Build T_u: parent links and record chains; nodes in BFS order in queue[:n]; returns n."""
     seen[u] = mark
     parent[u] = -1
-    info[u] = ROOT
-    rdep[u] = 0
+    info[u] &= HIGH
     queue[0] = u
     head = 0
     tail = 1
@@ -60,26 +61,24 @@ def canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queu
         x = queue[head]
         head += 1
         if x != u:
+            lx = info[x] & HIGH
             a = parent[x]
-            lx = lab[x] << 32
             ia = info[a]
-            while ia < lx:
-                a = ia & LOW
+            while a != u and ia < lx:
+                a = ia & FIELD
                 ia = info[a]
-            info[x] = lx | a
-            rdep[x] = rdep[a] + 1
+            info[x] = lx | ((((ia >> BITS) & FIELD) + 1) << BITS) | a
         d1 = seen[x] + 1
         for e in range(indptr[x], indptr[x + 1]):
-            # branch-free discovery (the outcome is unpredictable); queue has one spare slot
             w = indices[e]
             sw = seen[w]
             new = np.int64(sw < mark)
-            queue[tail] = w
+            queue[tail] = w  # the queue has a spare slot
             tail += new
             seen[w] = sw + new * (d1 - sw)
             pw = parent[w]
             parent[w] = pw + new * (x - pw)
-            if sw == d1 and _key_less(x, pw, info, rdep):
+            if sw == d1 and _key_less(x, pw, info):
                 parent[w] = x
     return tail
 
@@ -185,26 +184,37 @@ def _triangle_offsets(m):
 
 
 @njit(cache=True)
-def _work(n):
-    """Per-search arrays: seen, cand, queue, parent, info, rdep, sub, sigma, delta."""
+def _work(rank):
+    """Per-search arrays: seen, cand, queue, parent, info, sub, sigma, delta."""
+    n = rank.shape[0]
     return (
-        np.full(n, -1, np.int64),
-        np.full(n, -1, np.int64),
+        np.full(n, -1, np.int32),
+        np.full(n, -1, np.int32),
         np.empty(n + 1, np.int32),
-        np.empty(n, np.int32),
-        np.empty(n, np.int64),
-        np.empty(n, np.int32),
         np.zeros(n, np.int32),
-        np.empty(n, np.float64),
+        rank.astype(np.int64) << (2 * BITS),
+        np.zeros(n, np.int32),
+        np.zeros(n, np.float64),
         np.zeros(n, np.float64),
     )
+
+
+@njit(cache=True, inline="always")
+def _next_mark(seen, queue, nvis, others):
+    """The mark of the next search, after a reset of ``seen`` and ``others`` near int32 overflow."""
+    mark = seen[queue[nvis - 1]] + 1
+    if mark > MARK_LIMIT - seen.shape[0]:
+        seen[:] = -1
+        others[:] = -1
+        mark = 0
+    return mark
 
 
 def _make_exact(invariant):
     """The exact kernel for one variant (``invariant`` is a compile-time constant in it)."""
 
     @njit(cache=True)
-    def exact(indptr, indices, lab, comp_ptr, counts, pairs_out):
+    def exact(indptr, indices, rank, comp_ptr, counts, pairs_out):
         """Exact index of every component: returns (total, n_kept), adds per-node counts to ``counts``
         (float64; whole numbers for the ChemNetworks rule).
 
@@ -215,14 +225,13 @@ def _make_exact(invariant):
         kept endpoints below each node to its count. The first rows of ``pairs_out`` receive kept
         pairs while room lasts.
         """
-        n = indptr.shape[0] - 1
         ncomp = comp_ptr.shape[0] - 1
         maxm = 0
         for c in range(ncomp):
             maxm = max(maxm, comp_ptr[c + 1] - comp_ptr[c])
         off = _triangle_offsets(maxm)
         bits = np.zeros(off[maxm] + (maxm >> 6) + 1, np.uint64)  # padded: rows are read past their end
-        seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
+        seen, cand, queue, parent, info, sub, sigma, delta = _work(rank)
         total = 0
         n_kept = 0
         cap = pairs_out.shape[0]
@@ -238,7 +247,7 @@ def _make_exact(invariant):
                 if invariant:
                     nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
                 else:
-                    nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
+                    nvis = canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
                 lu = u - base
                 row = off[lu]
                 for k in range(nvis - 1, 0, -1):
@@ -261,7 +270,7 @@ def _make_exact(invariant):
                     else:
                         _settle_tree(w, keep, parent, sub, cand, mark, counts, 1.0)
                 _settle_root(u, invariant, sub, delta, counts, 1.0)
-                mark = seen[queue[nvis - 1]] + 1
+                mark = _next_mark(seen, queue, nvis, cand)
         return total, n_kept
 
     return exact
@@ -271,7 +280,7 @@ def _make_source_totals(invariant):
     """The bit-matrix-free per-source kernel for one variant."""
 
     @njit(cache=True)
-    def source_totals(indptr, indices, lab, sources, weights, counts):
+    def source_totals(indptr, indices, rank, sources, weights, counts):
         """S(u) = sum of (d(u, v) + 1) over the kept pairs (u, v), for each u in ``sources``.
 
         No bit matrix: whether u is an endpoint candidate of T_v is read off the trees (or BFS) of
@@ -281,11 +290,9 @@ def _make_source_totals(invariant):
         Returns (S, K) as int64 arrays, K(u) = number of kept pairs (u, v). Summed over all sources
         both are twice the exact answers.
         """
-        n = indptr.shape[0] - 1
-        seen, cand, queue, parent, info, rdep, sub, sigma, delta = _work(n)
-        seen2, _, queue2, parent2, info2, rdep2, _, _, _ = _work(n)
-        branch = np.empty(n, np.int32)
-        blocked = np.full(n, -1, np.int64)  # blocked[v] == mark: u is no endpoint candidate of T_v
+        seen, cand, queue, parent, info, sub, sigma, delta = _work(rank)
+        seen2, blocked, queue2, parent2, _, _, _, _ = _work(rank)  # blocked[v] == mark: u no candidate of T_v
+        branch = np.empty(rank.shape[0], np.int32)
         out = np.zeros(sources.shape[0], np.int64)
         nk = np.zeros(sources.shape[0], np.int64)
         mark = 0
@@ -295,7 +302,7 @@ def _make_source_totals(invariant):
             if invariant:
                 nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
             else:
-                nvis = canonical_tree(indptr, indices, lab, u, mark, seen, parent, info, rdep, queue)
+                nvis = canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
             for e in range(indptr[u], indptr[u + 1]):
                 x = indices[e]
                 if invariant:
@@ -305,7 +312,8 @@ def _make_source_totals(invariant):
                         if seen2[v] - mark2 == seen[v] - mark + 1:
                             blocked[v] = mark
                 else:
-                    nv2 = canonical_tree(indptr, indices, lab, x, mark2, seen2, parent2, info2, rdep2, queue2)
+                    # T_x after T_u: the info words of T_u are not needed any more
+                    nv2 = canonical_tree(indptr, indices, x, mark2, seen2, parent2, info, queue2)
                     for k in range(1, nv2):
                         v = queue2[k]
                         p = parent2[v]
@@ -313,6 +321,9 @@ def _make_source_totals(invariant):
                         if branch[v] == u and seen2[v] - mark2 == seen[v] - mark + 1:
                             blocked[v] = mark
                 mark2 = seen2[queue2[nv2 - 1]] + 1
+                if mark2 > MARK_LIMIT - seen2.shape[0]:
+                    seen2[:] = -1
+                    mark2 = 0
             s_u = 0
             for k in range(nvis - 1, 0, -1):
                 w = queue[k]
@@ -328,6 +339,11 @@ def _make_source_totals(invariant):
             _settle_root(u, invariant, sub, delta, counts, weights[i])
             out[i] = s_u
             mark = seen[queue[nvis - 1]] + 1
+            if mark > MARK_LIMIT - seen.shape[0]:
+                seen[:] = -1
+                cand[:] = -1
+                blocked[:] = -1
+                mark = 0
         return out, nk
 
     return source_totals
@@ -335,3 +351,33 @@ def _make_source_totals(invariant):
 
 exact_tree, exact_dag = _make_exact(False), _make_exact(True)
 totals_tree, totals_dag = _make_source_totals(False), _make_source_totals(True)
+
+
+def _make_pilot(invariant):
+    """One-sided proxy kernel: q[v] = sum over the pilot sources u for which v is an endpoint
+    candidate of T_u (a leaf; for ``invariant`` a sink) of d(u, v) + 1. q tracks S closely."""
+
+    @njit(cache=True)
+    def pilot(indptr, indices, rank, sources):
+        seen, cand, queue, parent, info, sub, sigma, delta = _work(rank)
+        q = np.zeros(rank.shape[0])
+        mark = 0
+        for i in range(sources.shape[0]):
+            u = sources[i]
+            if invariant:
+                nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
+            else:
+                nvis = canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
+            for k in range(nvis - 1, 0, -1):
+                w = queue[k]
+                if cand[w] != mark:
+                    q[w] += seen[w] - mark + 1
+                if not invariant:
+                    cand[parent[w]] = mark
+            mark = _next_mark(seen, queue, nvis, cand)
+        return q
+
+    return pilot
+
+
+pilot_tree, pilot_dag = _make_pilot(False), _make_pilot(True)

@@ -98,12 +98,15 @@ def resolve_n(path: str, parsed: EdgeList, n: int | None) -> int:
 )
 @click.option("--of", "of", type=click.Choice(["chemnetworks", "invariant"]), default="chemnetworks",
               show_default=True, help="Variant that --variant sampled estimates.")
-@click.option("--samples", type=int, default=1000, show_default=True, help="Sampled sources (--variant sampled).")
+@click.option("--samples", type=int, default=256, show_default=True, help="Sampled sources (--variant sampled).")
+@click.option("--pilot", type=int, default=None,
+              help="Pilot trees that weight the sampling (default 2 x samples; 0: uniform sampling).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed (--variant sampled).")
 @click.option("--counts", "with_counts", is_flag=True, help="Also print the per-node counts.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: total, index, n_kept (and counts).")
 def geodesic_command(
-    edges_file: str, n: int | None, variant: str, of: str, samples: int, seed: int, with_counts: bool, as_json: bool
+    edges_file: str, n: int | None, variant: str, of: str, samples: int, pilot: int | None, seed: int,
+    with_counts: bool, as_json: bool,
 ) -> None:
     """Geodesic index of the graph in EDGES_FILE ('i j' per line, 0-based, '#' comments)."""
     from .core import geodesic_exact, geodesic_sampled, simple_edges
@@ -117,9 +120,9 @@ def geodesic_command(
     if merged:
         click.echo(f"note: {edges_file}: merged {merged} repeated edge(s)", err=True)
     if variant == "sampled":
-        if samples < 2:
-            raise click.ClickException(f"--samples must be >= 2, got {samples}")
-        r = geodesic_sampled(parsed.edges, n, samples, of, seed=seed)
+        if samples < 2 or (pilot is not None and pilot < 0):
+            raise click.ClickException(f"--samples must be >= 2 and --pilot >= 0, got {samples} and {pilot}")
+        r = geodesic_sampled(parsed.edges, n, samples, of, seed=seed, pilot=pilot)
     else:
         r = geodesic_exact(parsed.edges, n, variant)
     counts = r.counts.tolist()

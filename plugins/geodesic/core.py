@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 VARIANTS = ("chemnetworks", "invariant")
+ALPHA = 0.1
+MAX_COMPONENT = 2**21 - 1  # the kernels pack a node's rank, depth and link into 21-bit fields
 
 
 @dataclass
@@ -52,9 +54,9 @@ class GeodesicResult:
 class ComponentGraph:
     """CSR adjacency (int32) with nodes renumbered for locality and grouped by component.
 
-    ``order[k]`` is the original id of CSR node k (the label the chosen-path rule compares);
-    component c holds CSR nodes ``comp_ptr[c] .. comp_ptr[c+1]-1``, components in order of
-    increasing size.
+    ``order[k]`` is the original id of CSR node k; ``rank[k]`` is the rank of that id within
+    its component (what the chosen-path rule compares). Component c holds CSR nodes
+    ``comp_ptr[c] .. comp_ptr[c+1]-1``, components in order of increasing size.
     """
 
     n: int
@@ -62,6 +64,7 @@ class ComponentGraph:
     indices: np.ndarray
     comp_ptr: np.ndarray
     order: np.ndarray
+    rank: np.ndarray
 
     @property
     def sizes(self) -> np.ndarray:
@@ -108,10 +111,16 @@ def component_graph(edges: np.ndarray, n: int) -> ComponentGraph:
     rcm = reverse_cuthill_mckee(adjacency, symmetric_mode=True).astype(np.int64) if n else np.zeros(0, np.int64)
     order = rcm[np.argsort(rank[membership[rcm]], kind="stable")]
     comp_ptr = np.concatenate([[0], np.cumsum(np.sort(sizes, kind="stable"))]).astype(np.int64)
+    if sizes.size and sizes.max() >= MAX_COMPONENT:
+        raise ValueError(f"a component has {int(sizes.max())} nodes; at most {MAX_COMPONENT - 1} are supported")
     local = np.empty(n, np.int64)
     local[order] = np.arange(n)
     indptr, indices = _csr(local[e[:, 0]], local[e[:, 1]], n)
-    return ComponentGraph(n, indptr, indices, comp_ptr, order)
+    comp_of = np.repeat(np.arange(sizes.size), np.diff(comp_ptr))
+    by_label = np.lexsort((order, comp_of))
+    rank = np.empty(n, np.int64)
+    rank[by_label] = np.arange(n) - comp_ptr[comp_of[by_label]]
+    return ComponentGraph(n, indptr, indices, comp_ptr, order, rank)
 
 
 def _kernels():
@@ -139,11 +148,11 @@ def geodesic_exact(
     if low_memory:
         sources = np.arange(n, dtype=np.int64)
         totals = k.totals_dag if invariant else k.totals_tree
-        s, nk = totals(g.indptr, g.indices, g.order, sources, np.full(n, 0.5), counts)
+        s, nk = totals(g.indptr, g.indices, g.rank, sources, np.full(n, 0.5), counts)
         total, n_kept = int(s.sum()) // 2, int(nk.sum()) // 2
     else:
         exact = k.exact_dag if invariant else k.exact_tree
-        total, n_kept = exact(g.indptr, g.indices, g.order, g.comp_ptr, counts, pairs)
+        total, n_kept = exact(g.indptr, g.indices, g.rank, g.comp_ptr, counts, pairs)
     if not invariant:
         counts = np.rint(counts).astype(np.int64)
     kept = None
@@ -165,19 +174,35 @@ def _check_variant(variant: str) -> None:
 
 
 def geodesic_sampled(
-    edges: np.ndarray, n: int, samples: int, of: str = "chemnetworks", seed: int | Sequence[int] | None = 0
+    edges: np.ndarray,
+    n: int,
+    samples: int,
+    of: str = "chemnetworks",
+    seed: int | Sequence[int] | None = 0,
+    pilot: int | None = None,
 ) -> GeodesicResult:
     """Unbiased estimate of variant ``of`` (total, kept pairs, counts) from ``samples`` sources.
 
-    Components of at most ``samples`` nodes are done exactly (cost <= samples * N). From the
-    M nodes of the larger ones, k = ``samples`` sources are drawn uniformly without
-    replacement. With S(u) = sum over the kept pairs (u, v) of d(u, v) + 1, their part of the
-    total is M / (2k) sum_sampled S(u); its standard error is M / 2 sqrt((1 - k/M) s^2 / k),
-    s^2 the sample variance of S. The counts are estimated the same way.
+    Components of at most ``samples`` nodes are done exactly. For the M nodes of the larger ones
+    the total is (1/2) sum_u S(u), S(u) = sum over the kept pairs (u, v) of d(u, v) + 1, and S is
+    estimated from k = ``samples`` sources drawn with probabilities p(u):
+
+    * ``pilot`` = r > 0 (default 2k): r uniformly drawn one-sided trees give, for every node,
+      q(u) = sum over the pilot trees in which u is an endpoint candidate of d + 1 (it correlates
+      with S at ~0.99); sources are drawn with replacement with p = 0.9 q / sum q + 0.1 / M
+      (the uniform part keeps p > 0), and total = (1/k) sum_i S(u_i) / (2 p(u_i)) (Hansen-Hurwitz;
+      unbiased given any pilot), standard error = std(S / 2p) / sqrt(k).
+    * ``pilot`` = 0: k sources uniformly without replacement, total = M / (2k) sum S, standard
+      error with the finite-population correction.
+
+    The counts are estimated with the same weights.
     """
     _check_variant(of)
     if samples < 2:
         raise ValueError(f"samples must be >= 2, got {samples}")
+    pilot = 2 * samples if pilot is None else pilot
+    if pilot < 0:
+        raise ValueError(f"pilot must be >= 0, got {pilot}")
     k = _kernels()
     g = component_graph(edges, n)
     invariant = of == "invariant"
@@ -186,19 +211,32 @@ def geodesic_sampled(
     start = int(g.comp_ptr[n_small])
     counts = np.zeros(n)
     exact = k.exact_dag if invariant else k.exact_tree
-    total, n_kept = exact(g.indptr, g.indices, g.order, g.comp_ptr[: n_small + 1], counts, np.zeros((0, 2), np.int64))
-    total, n_kept = float(total), float(n_kept)
-    var = 0.0
+    total, n_kept = exact(g.indptr, g.indices, g.rank, g.comp_ptr[: n_small + 1], counts, np.zeros((0, 2), np.int64))
+    total, n_kept, var = float(total), float(n_kept), 0.0
     pool = n - start
     if pool:
         rng = np.random.default_rng(seed)
-        sources = start + np.sort(rng.choice(pool, size=samples, replace=False)).astype(np.int64)
-        w = pool / (2.0 * samples)
         totals = k.totals_dag if invariant else k.totals_tree
-        s, nk = totals(g.indptr, g.indices, g.order, sources, np.full(samples, w), counts)
-        total += w * float(s.sum())
-        n_kept += w * float(nk.sum())
-        var = (pool / 2.0) ** 2 * (1.0 - samples / pool) * float(np.var(s, ddof=1)) / samples
+        if pilot:
+            pilots = start + rng.choice(pool, size=min(pilot, pool), replace=False).astype(np.int64)
+            q = (k.pilot_dag if invariant else k.pilot_tree)(g.indptr, g.indices, g.rank, pilots)[start:]
+            p = ALPHA / pool + ((1 - ALPHA) * q / q.sum() if q.sum() > 0 else (1 - ALPHA) / pool)
+            draws = rng.choice(pool, size=samples, replace=True, p=p / p.sum())
+            p = p / p.sum()
+            picked, times = np.unique(draws, return_counts=True)
+            w = times / (2.0 * samples * p[picked])
+            s, nk = totals(g.indptr, g.indices, g.rank, start + picked.astype(np.int64), w, counts)
+            y = np.repeat(s / (2.0 * p[picked]), times)
+            total += float(np.dot(w, s))
+            n_kept += float(np.dot(w, nk))
+            var = float(np.var(y, ddof=1)) / samples
+        else:
+            sources = start + np.sort(rng.choice(pool, size=samples, replace=False)).astype(np.int64)
+            w = pool / (2.0 * samples)
+            s, nk = totals(g.indptr, g.indices, g.rank, sources, np.full(samples, w), counts)
+            total += w * float(s.sum())
+            n_kept += w * float(nk.sum())
+            var = (pool / 2.0) ** 2 * (1.0 - samples / pool) * float(np.var(s, ddof=1)) / samples
     return GeodesicResult(
         n, total, n_kept, _to_original(g, counts), of, exact=False,
         total_stderr=float(np.sqrt(var)), n_sources=samples if pool else 0,

@@ -18,14 +18,16 @@ class Geodesic(Metric):
     """Geodesic index eta = 100 total / N^2 of each frame (its mean over frames is the paper's eta).
 
     ``variant``: ``chemnetworks`` (exact, the paper's numbers), ``invariant`` (exact,
-    label-independent) or ``sampled`` (estimate of variant ``of`` from about ``samples``
-    uniformly drawn sources, with a standard error; seeded by ``seed`` and the frame's step).
-    ``low_memory`` makes the exact variants skip their N^2/16-byte bit matrix (slower).
+    label-independent) or ``sampled`` (unbiased estimate of variant ``of`` from ``samples``
+    sources drawn with weights from ``pilot`` one-sided trees, default 2 x samples, or uniformly
+    with pilot = 0; with a standard error; seeded by ``seed`` and the frame's step).
+    ``low_memory`` makes the exact variants skip their bit matrix (m^2/16 bytes; slower).
     """
 
     variant: str = "chemnetworks"
     of: str = "chemnetworks"
-    samples: int = 1000
+    samples: int = 256
+    pilot: int | None = None
     seed: int = 0
     low_memory: bool = False
 
@@ -47,11 +49,14 @@ class Geodesic(Metric):
             raise ValueError(f"of must be one of {', '.join(VARIANTS)}, got {self.of!r}")
         if self.samples < 2:
             raise ValueError(f"samples must be >= 2, got {self.samples}")
+        if self.pilot is not None and self.pilot < 0:
+            raise ValueError(f"pilot must be >= 0, got {self.pilot}")
 
     def compute(self, frame: Frame, layer: str) -> dict[str, Any]:
         edges = layer_edges(frame, layer)
         if self.variant == "sampled":
-            r = geodesic_sampled(edges, frame.n, self.samples, self.of, seed=[self.seed, max(frame.step, 0)])
+            seed = [self.seed, max(frame.step, 0)]
+            r = geodesic_sampled(edges, frame.n, self.samples, self.of, seed=seed, pilot=self.pilot)
             return {"index": r.index, "total": r.total, "n_kept": r.n_kept,
                     "index_stderr": r.index_stderr, "counts": r.counts}
         r = geodesic_exact(edges, frame.n, self.variant, low_memory=self.low_memory)

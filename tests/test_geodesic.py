@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cfntool_plugins.geodesic import geodesic_exact, geodesic_sampled
+from cfntool_plugins.geodesic import geodesic_exact, geodesic_sampled, kept_paths
 
 # The oracles of issue 4 (ChemNetworks 2.2 + isolated-geodesics removal), as in
 # shared/validation/geodesic_small.json, which test_oracle_file_agrees compares when present.
@@ -185,6 +185,7 @@ def test_oracles(name: str, low_memory: bool) -> None:
     assert r.index == pytest.approx(g["eta"], rel=1e-12)
     if not low_memory:
         assert r.kept_pairs.tolist() == _kept_as_pairs(g["kept_paths"])
+        assert kept_paths(np.array(g["edges"]), g["n"]) == sorted(g["kept_paths"])
     # the literal reference reproduces the kept paths themselves
     total, counts, kept = reference_chemnetworks(g["n"], g["edges"])
     assert (total, counts) == (g["total"], g["counts"])
@@ -235,6 +236,8 @@ def test_exact_matches_floyd_warshall_reference(graph) -> None:
     assert r.total == total
     assert r.counts.tolist() == counts
     assert r.kept_pairs.tolist() == _kept_as_pairs(kept)
+    assert kept_paths(np.array(edges, dtype=np.int64).reshape(-1, 2), n) == sorted(
+        p if p[0] < p[-1] else p[::-1] for p in map(list, kept))
     low = geodesic_exact(np.array(edges, dtype=np.int64).reshape(-1, 2), n, low_memory=True)
     assert (low.total, low.n_kept, low.counts.tolist()) == (total, len(kept), counts)
 

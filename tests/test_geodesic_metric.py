@@ -82,3 +82,30 @@ def test_registered_and_reduced_by_the_analysis_pipeline() -> None:
         assert q["index"]["mean"] == pytest.approx(np.mean(frames))
         assert q["index"]["n"] == 4 and np.isfinite(q["index"]["stderr"])
     assert summary["units"]["geodesic"]["index"].startswith("percent")
+
+
+def test_cfntool_analyze_reports_the_index_per_layer(tmp_path) -> None:
+    """`cfntool analyze TRAJ --metric geodesic --layer nonsliding,sliding` (the issue's acceptance)."""
+    import json
+    import subprocess
+    import sys
+
+    from cfntool.plugins import get_host
+    from cfntool.synthetic import sheared_trajectory
+
+    writers = get_host().registry.writers
+    if "h5md" not in writers:
+        pytest.skip("no h5md writer")
+    traj = sheared_trajectory(n=100, frames=3, seed=4)
+    path = tmp_path / "run.h5md"
+    writers["h5md"].write(iter(traj), str(path), metadata=traj.metadata, n_frames=len(traj))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", "from cfntool.cli import main; main()", "analyze", str(path), "--metric", "geodesic",
+           "--layer", "nonsliding,sliding", "--out", str(out), "--quiet"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    for layer in ("nonsliding", "sliding"):
+        q = summary["metrics"]["geodesic"][layer]["index"]
+        expected = [geodesic_exact(f.contacts.layer_pairs(layer), f.n).index for f in traj]
+        assert q["mean"] == pytest.approx(np.mean(expected)) and q["n"] == 3 and "stderr" in q

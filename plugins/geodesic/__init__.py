@@ -1,17 +1,17 @@
 """Built-in plugin ``geodesic``: the geodesic index metric and the ``cfntool geodesic`` command.
 
-Python API: :func:`geodesic_exact`, :func:`geodesic_sampled` (plain edge lists) and the
-metric class :class:`Geodesic`. numba and igraph load on first use, not on import.
+Python API: :func:`geodesic_exact`, :func:`geodesic_sampled`, :func:`kept_paths` (plain
+edge lists) and the metric class :class:`Geodesic`. numba and igraph load on first use, not on import.
 """
 
 from __future__ import annotations
 
 from cfntool import hookimpl
 
-from .core import GeodesicResult, geodesic_exact, geodesic_sampled
+from .core import GeodesicResult, geodesic_exact, geodesic_sampled, kept_paths
 from .metric import Geodesic
 
-__all__ = ["Geodesic", "GeodesicResult", "geodesic_exact", "geodesic_sampled"]
+__all__ = ["Geodesic", "GeodesicResult", "geodesic_exact", "geodesic_sampled", "kept_paths"]
 
 
 @hookimpl

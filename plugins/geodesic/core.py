@@ -162,6 +162,32 @@ def geodesic_exact(
     return GeodesicResult(n, int(total), int(n_kept), _to_original(g, counts), variant, kept_pairs=kept)
 
 
+def kept_paths(edges: np.ndarray, n: int, max_paths: int = 100_000) -> list[list[int]]:
+    """The kept chosen paths (ChemNetworks rule) as node lists from the smaller endpoint, sorted.
+
+    For inspection and small graphs: one tree is rebuilt per distinct smaller endpoint.
+    """
+    k = _kernels()
+    result = geodesic_exact(edges, n, max_pairs=max_paths)
+    if result.n_kept > max_paths:
+        raise ValueError(f"{result.n_kept} kept paths; raise max_paths (now {max_paths}) to list them all")
+    g = component_graph(edges, n)
+    local = np.empty(n, np.int64)
+    local[g.order] = np.arange(n)
+    seen, _, queue, parent, info, *_ = k._work(g.rank)
+    paths, mark = [], 0
+    for a in np.unique(result.kept_pairs[:, 0]):
+        nvis = k.canonical_tree(g.indptr, g.indices, local[a], mark, seen, parent, info, queue)
+        mark = int(seen[queue[nvis - 1]]) + 1
+        for b in result.kept_pairs[result.kept_pairs[:, 0] == a, 1]:
+            x, path = int(local[b]), []
+            while x >= 0:
+                path.append(int(g.order[x]))
+                x = int(parent[x])
+            paths.append(path[::-1])
+    return sorted(paths)
+
+
 def _to_original(g: ComponentGraph, values: np.ndarray) -> np.ndarray:
     out = np.empty_like(values)
     out[g.order] = values

@@ -54,8 +54,13 @@ class ReaderSpec:
     distribution: str = ""
 
     def matches_pattern(self, path: str) -> bool:
-        name = Path(path).name.lower()
-        return any(fnmatch.fnmatch(name, p.lower()) for p in self.patterns)
+        return matches_any(self.patterns, path)
+
+
+def matches_any(patterns: Iterable[str], path: str) -> bool:
+    """Whether the file name of ``path`` matches one of the fnmatch ``patterns`` (case-insensitive)."""
+    name = Path(path).name.lower()
+    return any(fnmatch.fnmatch(name, p.lower()) for p in patterns)
 
 
 @dataclass(frozen=True)
@@ -73,8 +78,7 @@ class WriterSpec:
     distribution: str = ""
 
     def matches_pattern(self, path: str) -> bool:
-        name = Path(path).name.lower()
-        return any(fnmatch.fnmatch(name, p.lower()) for p in self.patterns)
+        return matches_any(self.patterns, path)
 
 
 class Metric(ABC):

@@ -72,7 +72,7 @@ def parse_mapping(text: str | None) -> dict[str, str] | None:
     for item in filter(None, (part.strip() for part in text.split(","))):
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
-            raise ValueError(f"--contact-columns item {item!r} is not KEY=COLUMN")
+            raise ValueError(f"contact columns item {item!r} is not KEY=COLUMN")
         out[key.strip()] = value.strip()
     return out
 

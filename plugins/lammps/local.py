@@ -56,13 +56,9 @@ def parse_mapping(value: str | Mapping[str, str] | None) -> dict[str, str] | Non
     if value is None:
         return None
     if isinstance(value, str):
-        items: dict[str, str] = {}
-        for part in filter(None, (p.strip() for p in value.split(","))):
-            key, sep, col = part.partition("=")
-            if not sep or not key.strip() or not col.strip():
-                raise ValueError(f"contact_columns item {part!r} is not KEY=COLUMN")
-            items[key.strip()] = col.strip()
-        value = items
+        from cfntool.sources import parse_mapping as parse_pairs
+
+        value = parse_pairs(value)
     mapping = {str(k): str(v) for k, v in value.items()}
     unknown = sorted(set(mapping) - set(KEYS))
     if unknown:

@@ -318,6 +318,25 @@ def test_sampled_is_unbiased(cfn, variant: str, pilot: int | None) -> None:
     assert kept == pytest.approx(exact.n_kept, rel=0.05)
 
 
+@pytest.mark.parametrize("variant", ["chemnetworks", "invariant"])
+def test_exact_routes_agree_on_a_cfn(cfn, variant: str) -> None:
+    """Bit-matrix route (several 64-column blocks) against the route that rebuilds neighbour trees."""
+    n, e = cfn
+    a, b = geodesic_exact(e, n, variant), geodesic_exact(e, n, variant, low_memory=True)
+    assert (a.total, a.n_kept) == (b.total, b.n_kept)
+    np.testing.assert_allclose(a.counts, b.counts, rtol=1e-9)
+
+
+def test_exact_matches_reference_beyond_one_block() -> None:
+    """A 150-node graph (three 64-column blocks of the bit matrix) against the literal reference."""
+    rng = np.random.default_rng(8)
+    edges = _geometric(rng, 150) + _tree(rng, 150)[:40]
+    total, counts, kept = reference_chemnetworks(150, edges)
+    r = geodesic_exact(np.array(edges), 150, max_pairs=10**5)
+    assert r.total == total and r.counts.tolist() == counts
+    assert r.kept_pairs.tolist() == _kept_as_pairs(kept)
+
+
 def test_weighted_sampling_beats_uniform(cfn) -> None:
     n, e = cfn
     exact = geodesic_exact(e, n).total

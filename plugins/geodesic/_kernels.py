@@ -174,12 +174,17 @@ def _settle_root(u, invariant, sub, delta, counts, weight):
 
 
 @njit(cache=True)
-def _triangle_offsets(m):
-    """Word offsets of the rows of a lower-triangular bit matrix: row r holds columns 0..r-1."""
-    off = np.empty(m + 1, np.int64)
+def _tile_offsets(m):
+    """Word offsets of the column blocks of the lower-triangular bit matrix B[v, u] (v > u).
+
+    Block c holds the words B[v, 64c .. 64c + 63] for rows v = 64c .. m-1 contiguously, so the
+    64 sources of one block write into one compact region and a source reads one word per block.
+    """
+    nb = (m + 63) >> 6
+    off = np.empty(nb + 1, np.int64)
     off[0] = 0
-    for r in range(m):
-        off[r + 1] = off[r] + ((r + 63) >> 6)
+    for c in range(nb):
+        off[c + 1] = off[c] + (m - (c << 6))
     return off
 
 
@@ -220,7 +225,8 @@ def _make_exact(invariant):
 
         Sources are streamed in node order. When v is an endpoint candidate of T_u (a leaf; for
         ``invariant`` a sink of the BFS DAG) and v > u, bit (v, u) of a lower-triangular bit matrix
-        records it; at source v the pair is kept if u is a candidate of T_v too. One reverse sweep
+        (stored in column blocks, see _tile_offsets) records it; at source v the pair is kept if u
+        is a candidate of T_v too. One reverse sweep
         over the BFS order finds the leaves (children come first), applies the rule and adds the
         kept endpoints below each node to its count. The first rows of ``pairs_out`` receive kept
         pairs while room lasts.
@@ -229,8 +235,8 @@ def _make_exact(invariant):
         maxm = 0
         for c in range(ncomp):
             maxm = max(maxm, comp_ptr[c + 1] - comp_ptr[c])
-        off = _triangle_offsets(maxm)
-        bits = np.zeros(off[maxm] + (maxm >> 6) + 1, np.uint64)  # padded: rows are read past their end
+        off = _tile_offsets(maxm)
+        bits = np.zeros(off[-1] + maxm + 1, np.uint64)  # padded: reads may fall just past a block
         seen, cand, queue, parent, info, sub, sigma, delta = _work(rank)
         total = 0
         n_kept = 0
@@ -242,22 +248,25 @@ def _make_exact(invariant):
             m = comp_ptr[c + 1] - base
             if m < 2:
                 continue
-            bits[: off[m]] = 0
+            off = _tile_offsets(m)
+            bits[: off[-1]] = 0
             for u in range(base, base + m):
                 if invariant:
                     nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
                 else:
                     nvis = canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
                 lu = u - base
-                row = off[lu]
+                cu = lu >> 6
+                column = off[cu] - (cu << 6)  # word of B[v, u] is bits[column + v]
                 for k in range(nvis - 1, 0, -1):
                     w = queue[k]
                     lw = w - base
                     candidate = cand[w] != mark
                     if candidate and lw > lu:
-                        bits[off[lw] + (lu >> 6)] |= one << np.uint64(lu & 63)
-                    # read bit (u, w) unconditionally; it only counts for candidates w < u
-                    hit = np.int64((bits[row + (lw >> 6)] >> np.uint64(lw & 63)) & one)
+                        bits[column + lw] |= one << np.uint64(lu & 63)
+                    # read B[u, w] unconditionally (in bounds); it only counts for candidates w < u
+                    cw = lw >> 6
+                    hit = np.int64((bits[off[cw] - (cw << 6) + lu] >> np.uint64(lw & 63)) & one)
                     keep = hit * np.int64(candidate) * np.int64(lw < lu)
                     if keep:
                         if n_kept < cap:

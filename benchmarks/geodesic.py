@@ -216,20 +216,27 @@ def compile_times() -> dict[str, float]:
 
 
 def exact_in_subprocess(n: int, variant: str = "chemnetworks") -> dict[str, float]:
-    """One exact run in a fresh interpreter: CPU and wall time, and peak RSS above the warmed-up baseline."""
+    """One exact run in a fresh interpreter: CPU and wall time, and the peak resident memory it adds.
+
+    The peak (VmHWM) is reset just before the run (writing 5 to /proc/self/clear_refs), so the
+    figure is peak during the run minus resident memory before it (numba's allocations are
+    invisible to tracemalloc).
+    """
     code = f"""
-import resource, sys, time, numpy as np
+import sys, time, numpy as np
 sys.path.insert(0, {str(ROOT / 'benchmarks')!r})
 from geodesic import packing
 from cfntool_plugins.geodesic import geodesic_exact
+def status(key):
+    return next(int(ln.split()[1]) for ln in open('/proc/self/status') if ln.startswith(key)) / 1024
 e = packing({n})["edges"]
 geodesic_exact(np.array([[0, 1], [1, 2]]), 3, {variant!r})
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = status('VmRSS:')
+open('/proc/self/clear_refs', 'w').write('5')
 c, w = time.process_time(), time.perf_counter()
 r = geodesic_exact(e, {n}, {variant!r})
 c, w = time.process_time() - c, time.perf_counter() - w
-after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(before / 1024, after / 1024, c, w, r.total, r.n_kept)
+print(before, status('VmHWM:'), c, w, r.total, r.n_kept)
 """
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     before, after, cpu, wall, total, kept = res.stdout.split()
@@ -275,30 +282,29 @@ def bench_exact(sizes: list[int], big: int) -> list[dict]:
     return rows
 
 
-def bench_sampled(rows: list[dict], ks: list[int], seeds: int) -> list[dict]:
-    """k sources vs time vs error, against the exact totals of ``rows``."""
+def bench_sampled(rows: list[dict], ks: dict[int, list[int]], seeds: dict[int, int]) -> list[dict]:
+    """k sources vs time vs error, both designs, against the exact totals of ``rows``."""
     from cfntool_plugins.geodesic import geodesic_sampled
 
     out = []
     for row in rows:
         n = row["n"]
-        if n < 1000:
+        if n not in ks:
             continue
         e = packing(n)["edges"]
         exact = row["chemnetworks"]["total"]
-        for k in ks:
-            if k >= row["giant"]:
-                continue
-            errs, ses, cpus = [], [], []
-            for seed in range(seeds if n <= 10_000 else 1):
-                cpu, wall, r = timed(lambda s=seed, e=e, n=n, k=k: geodesic_sampled(e, n, k, seed=s), 1)
-                errs.append(r.total / exact - 1)
-                ses.append(r.total_stderr / exact)
-                cpus.append(cpu)
-            rec = {"n": n, "k": k, "cpu": float(np.median(cpus)), "rel_se": float(np.mean(ses)),
-                   "rms_error": float(np.sqrt(np.mean(np.square(errs)))), "seeds": len(errs)}
-            out.append(rec)
-            print(json.dumps(rec), flush=True)
+        for design, pilot in (("weighted", None), ("uniform", 0)):
+            for k in ks[n]:
+                errs, ses, cpus = [], [], []
+                for seed in range(seeds[n]):
+                    cpu, _, r = timed(lambda s=seed, e=e, n=n, k=k, p=pilot: geodesic_sampled(e, n, k, seed=s, pilot=p))
+                    errs.append(r.total / exact - 1)
+                    ses.append(r.total_stderr / exact)
+                    cpus.append(cpu)
+                rec = {"n": n, "design": design, "k": k, "cpu": float(np.median(cpus)), "rel_se": float(np.mean(ses)),
+                       "rms_error": float(np.sqrt(np.mean(np.square(errs)))), "seeds": len(errs)}
+                out.append(rec)
+                print(json.dumps(rec), flush=True)
     return out
 
 
@@ -433,7 +439,7 @@ def render(res: dict) -> str:
         "",
         "## Memory (exact, chemnetworks)",
         "",
-        "| N | giant comp. m | peak RSS above the warmed-up process | bit matrix m^2/16 bytes | CPU |",
+        "| N | giant comp. m | peak RSS added by the run | of which bit matrix m^2/16 bytes | CPU |",
         "|---|---|---|---|---|",
         *(f"| {r['n']} | {r['giant']} | {r['delta_mib']:.0f} MiB | {r['giant'] ** 2 / 16 / 2**20:.1f} MiB "
           f"| {_ms(r['cpu'])} |" for r in res["memory"]),
@@ -444,13 +450,15 @@ def render(res: dict) -> str:
         "",
         "## Sampled: sources k against error and time",
         "",
-        "Error of the total relative to the exact one: RMS over seeds (one seed at N = 10^5, so there",
-        "it is the error of that run). The estimated relative standard error is what one run reports.",
+        "*weighted* (the default): k sources drawn with probabilities from 2k pilot trees (Hansen-Hurwitz",
+        "estimator); *uniform* (`pilot=0`): k sources uniformly without replacement. Error of the total",
+        "relative to the exact one, RMS over the seeds; the estimated relative standard error is the",
+        "mean of what each run reports. CPU time per frame includes the pilot trees.",
         "",
-        "| N | k | CPU per frame | estimated rel. SE | actual RMS rel. error | seeds |",
-        "|---|---|---|---|---|---|",
-        *(f"| {r['n']} | {r['k']} | {_ms(r['cpu'])} | {100 * r['rel_se']:.2f} % | {100 * r['rms_error']:.2f} % "
-          f"| {r['seeds']} |" for r in res["sampled"]),
+        "| N | design | k | CPU per frame | estimated rel. SE | actual RMS rel. error | seeds |",
+        "|---|---|---|---|---|---|---|",
+        *(f"| {r['n']} | {r['design']} | {r['k']} | {_ms(r['cpu'])} | {100 * r['rel_se']:.2f} % | "
+          f"{100 * r['rms_error']:.2f} % | {r['seeds']} |" for r in res["sampled"]),
     ]
     g3 = res["labels"]["grid3"]
     lines += [
@@ -524,8 +532,10 @@ def main() -> None:
         res["memory"] = [{"n": r["n"], "giant": r["giant"],
                           **(exact_in_subprocess(r["n"]) if r["n"] < big else r["chemnetworks"])}
                          for r in res["exact"] if r["n"] >= 10_000]
-        ks = [16, 64, 256, 1024] if args.quick else [16, 64, 256, 1024, 4096]
-        res["sampled"] = bench_sampled(res["exact"], ks, seeds=10 if args.quick else 20)
+        ks = {1000: [16, 64, 256], 2000: [16, 64, 256, 1024], 10_000: [16, 64, 256, 1024],
+              100_000: [64, 128, 256, 512, 1024]}
+        seeds = {1000: 20, 2000: 20, 10_000: 5, 100_000: 2} if not args.quick else {1000: 5, 2000: 5}
+        res["sampled"] = bench_sampled(res["exact"], ks, seeds)
         res["labels"] = label_dependence([2000] if args.quick else [2000, 10_000], res["relabellings"])
         res["size"] = size_dependence([s for s in sizes if s <= 10_000], {500: 5, 1000: 4, 2000: 3})
         res["variants"] = variant_comparison([s for s in sizes if s <= 10_000])

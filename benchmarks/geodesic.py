@@ -261,7 +261,7 @@ def bench_exact(sizes: list[int], big: int) -> list[dict]:
         e = packing(n)["edges"]
         row = {"n": n, "edges": len(e), "mean_degree": 2 * len(e) / n, "giant": giant_size(n, e)}
         if n < big:
-            reps = 5 if n <= 2000 else 1
+            reps = 20 if n <= 1000 else 5 if n <= 2000 else 1
             for v in ("chemnetworks", "invariant"):
                 cpu, wall, r = timed(lambda v=v, e=e, n=n: geodesic_exact(e, n, v), reps)
                 row[v] = {"cpu": cpu, "wall": wall, "total": r.total, "n_kept": r.n_kept, "index": r.index}
@@ -406,6 +406,21 @@ def _exact_row(r: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def _goal_rows(res: dict) -> list[str]:
+    exact = {r["n"]: r["chemnetworks"]["cpu"] for r in res["exact"]}
+    rows = [(f"N = {n}: exact <= {_ms(limit)}", exact.get(n), limit)
+            for n, limit in ((500, 0.010), (10_000, 5.0), (100_000, 600.0))]
+    good = [r for r in res["sampled"] if r["n"] == 100_000 and r["design"] == "weighted" and r["rel_se"] <= 0.01]
+    best = min(good, key=lambda r: r["cpu"]) if good else None
+    out = [f"| {label} | {_ms(t) if t is not None else '-'} | {'yes' if t is not None and t <= lim else 'no'} |"
+           for label, t, lim in rows]
+    out.append("| N = 100000: sampled, 1 % error, <= 10 s | "
+               + (f"{_ms(best['cpu'])} (k = {best['k']}, est. SE {100 * best['rel_se']:.2f} %, "
+                  f"actual {100 * best['rms_error']:.2f} %) | {'yes' if best['cpu'] <= 10 else 'no'} |"
+                  if best else "- | no |"))
+    return out
+
+
 def render(res: dict) -> str:
     """The markdown fragment docs/performance_geodesic.md."""
     m = res["machine"]
@@ -417,13 +432,20 @@ def render(res: dict) -> str:
         f"Command: `{m['command']}` ({m['minutes']:.0f} min).",
         "",
         "All times are one thread. *CPU* is the process CPU time (what one core spends; the machine was",
-        "shared, so wall time is longer when other jobs compete); best of 5 for N <= 2000, one run above.",
+        "shared, so wall time is longer when other jobs compete); best of 20 runs for N <= 1000, of 5 at",
+        "N = 2000, one run above.",
         f"CFNs: bidisperse disc packings (radii 1 and 1.4, equal area fractions) at area fraction {PHI},",
         "relaxed to zero overlap; contacts are pairs within gap tol (a_i + a_j), tol tuned to mean degree 3",
         "(`cfntool.contacts.find_contacts`). Cached in bench_out/geodesic/.",
         "",
         f"numba compile (first use, empty cache): {res['compile']['cold']:.1f} s; loading the cached kernels: "
         f"{res['compile']['cached']:.2f} s (both include importing numba and igraph).",
+        "",
+        "## Goals (one core)",
+        "",
+        "| goal | measured (CPU) | met |",
+        "|---|---|---|",
+        *_goal_rows(res),
         "",
         "## Exact, time per frame",
         "",
@@ -499,6 +521,8 @@ def render(res: dict) -> str:
         *(f"| {r['case']} | {r['chem_index']:.2f} | {r['inv_index']:.2f} | {r['ratio']:.3f} | {r['kept_ratio']:.3f} "
           f"| {r['counts_corr']:.3f} |" for r in res["variants"]),
     ]
+    if res.get("notes"):  # remarks added to the results file by hand, kept across --render-only
+        lines += ["", "## Notes", "", *res["notes"]]
     return "\n".join(lines) + "\n"
 
 
@@ -517,9 +541,14 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "docs" / "performance_geodesic.md"))
     ap.add_argument("--results", default=str(CACHE / "results.json"), help="raw results (JSON)")
     ap.add_argument("--render-only", action="store_true", help="rewrite --out from --results")
+    ap.add_argument("--update-exact", metavar="N,N", help="re-time the exact rows of these sizes in --results")
     args = ap.parse_args()
-    if args.render_only:
+    if args.render_only or args.update_exact:
         res = json.loads(Path(args.results).read_text())
+        if args.update_exact:
+            fresh = {r["n"]: r for r in bench_exact([int(x) for x in args.update_exact.split(",")], 50_000)}
+            res["exact"] = [fresh.get(r["n"], r) for r in res["exact"]]
+            Path(args.results).write_text(json.dumps(res, indent=1, default=float))
     else:
         t0 = time.perf_counter()
         big = 50_000  # exact runs at or above this size go to a fresh process, which also gives the peak

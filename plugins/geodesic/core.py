@@ -11,7 +11,8 @@ Definitions (docs/geodesic.md has them in full):
   sum over kept pairs of the fraction of their geodesics through a.
 
 For both, total = sum over kept pairs of (d + 1) = sum_a count[a], index = 100 total / N^2.
-``sampled`` estimates either from uniformly sampled sources (stratified by component).
+``geodesic_sampled`` estimates either without bias from sampled sources, weighted by a cheap
+pilot (see its docstring), with a standard error.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 VARIANTS = ("chemnetworks", "invariant")
-ALPHA = 0.1
+ALPHA = 0.1  # share of uniform probability in the weighted sampling (keeps every p > 0)
 MAX_COMPONENT = 2**21 - 1  # the kernels pack a node's rank, depth and link into 21-bit fields
 
 

@@ -499,7 +499,8 @@ def render(res: dict) -> str:
         if key != "grid3":
             lines.append(f"| {key} | {v.get('rowmajor', v.get('given')):.2f} | {v['random_mean']:.2f} +- "
                          f"{v['random_std']:.2f} [{v['random_min']:.2f}, {v['random_max']:.2f}] | "
-                         f"{v.get('spatial_rows', float('nan')):.2f} | {v['invariant']:.2f} |")
+                         + (f"{v['spatial_rows']:.2f}" if "spatial_rows" in v else "-")
+                         + f" | {v['invariant']:.2f} |")
     lines += [
         "",
         f"({res['relabellings']} random relabellings each. 'spatial rows' numbers the particles row by",

@@ -353,3 +353,13 @@ def test_label_dependence_on_grid() -> None:
     b = geodesic_exact(spiral[rowmajor], 9)
     assert a.total == 35 and b.total != a.total
     assert geodesic_exact(spiral[rowmajor], 9, "invariant").total == geodesic_exact(rowmajor, 9, "invariant").total
+
+
+@pytest.mark.slow
+def test_long_path_wraps_the_visit_marks() -> None:
+    """A 70 000-node path: sum of eccentricities > 2^31, so the int32 visit marks are reset mid-run."""
+    n = 70_000
+    e = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    r = geodesic_exact(e, n)
+    assert (r.total, r.n_kept) == (n, 1)
+    assert (r.counts == 1).all()

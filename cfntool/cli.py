@@ -215,7 +215,11 @@ def analyze(traj: str, metrics: str | None, layers: str, metric_options: tuple[s
 @click.option("--to", "writer_name", metavar="FORMAT", help="Output format [default: from OUT's name].")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def convert(traj: str, out: str, writer_name: str | None, quiet: bool, **kwargs: Any) -> None:
-    """Convert a trajectory (e.g. LAMMPS dump + dump local) to another format (H5MD, GSD...)."""
+    """Convert a trajectory to another format: H5MD, GSD, ...
+
+    Takes the reader options of `analyze`, so a LAMMPS dump with its dump local contacts and
+    --mu becomes one H5MD file with contact states.
+    """
     from .analysis import prepare_frame
     from .plugins import get_host
 

@@ -28,6 +28,15 @@ def _metric(row: dict[str, Any], metric: str, layer: str, quantity: str) -> tupl
     return np.asarray(stats["mean"], float), np.asarray(stats["stderr"], float)
 
 
+def _observable(row: dict[str, Any], name: str) -> tuple[float, float]:
+    stats = row.get("observables", {}).get(name)
+    return (stats["mean"], stats["stderr"]) if stats else (np.nan, np.nan)
+
+
+def _jammed(row: dict[str, Any]) -> bool:
+    return str(row.get("status", "")).startswith("jammed")
+
+
 def _by_phi(rows: Sequence[dict[str, Any]]) -> dict[float, list[dict[str, Any]]]:
     groups: dict[float, list[dict[str, Any]]] = {}
     for row in rows:
@@ -69,18 +78,26 @@ def _colours(n: int) -> list[Any]:
 
 
 def figure_viscosity(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
-    """Figure 3: eta_r vs sigma per phi (log-log) with error bars and a slope-1 (DST) guide."""
+    """Figure 3: eta_r vs sigma per phi (log-log) with error bars and a slope-1 (DST) guide.
+
+    Points whose run jammed (stress control: the rate fell to 0) are drawn open, from the frames
+    before the jam.
+    """
     fig, axes = _figure()
     ax = axes[0, 0]
     groups = _by_phi(rows)
     for colour, (phi, group) in zip(_colours(len(groups)), groups.items()):
         sigma = np.array([r["point"]["sigma"] for r in group])
-        eta = np.array([r["observables"]["viscosity"]["mean"] for r in group])
-        err = np.array([r["observables"]["viscosity"]["stderr"] for r in group])
+        eta, err = np.array([_observable(r, "viscosity") for r in group]).T
         ax.errorbar(sigma, eta, yerr=np.nan_to_num(err), marker="o", ms=4, capsize=2, color=colour,
                     label=rf"$\phi_A$ = {phi:g}")
+        jam = np.array([_jammed(r) for r in group])
+        if jam.any():
+            ax.plot(sigma[jam], eta[jam], "o", ms=8, mfc="white", color=colour, zorder=3)
+    if any(_jammed(r) for r in rows):
+        ax.plot([], [], "o", ms=8, mfc="white", color="grey", label="jammed (rate -> 0)")
     all_sigma = np.array([r["point"]["sigma"] for r in rows])
-    all_eta = np.array([r["observables"]["viscosity"]["mean"] for r in rows])
+    all_eta = np.array([_observable(r, "viscosity")[0] for r in rows])
     if all_sigma.size:
         s0 = np.sqrt(all_sigma.min() * all_sigma.max())
         guide = np.array([s0 / 3, s0 * 3])

@@ -149,8 +149,14 @@ def run_point(spec: SweepSpec, phi: float, sigma: float, out: str | Path) -> str
                                        "viscosity": info["viscosity"], "steps_per_s": info["steps_per_s"]})
             last[0] = time.monotonic()
 
+    from reference_sim import JammedError
+
     started = time.process_time()
-    trajectory_path = run_to_h5md(sim, where / "run.h5md", progress=report)
+    trajectory_path = where / "run.h5md"
+    try:
+        run_to_h5md(sim, trajectory_path, progress=report)
+    except JammedError:  # a physical outcome (shear jamming), not a failure: the frames are kept
+        pass
     simulated = time.process_time()
     registry = get_host().registry
     runs = plan(registry, list(spec.metrics), list(spec.layers),
@@ -158,9 +164,12 @@ def run_point(spec: SweepSpec, phi: float, sigma: float, out: str | Path) -> str
     trajectory = H5MDTrajectory(trajectory_path)
     result = analyze(trajectory, runs, options=FrameOptions(skip_strain=spec.skip_strain))
     steps = int(sum(f.observables.get("steps", 0) for f in trajectory))
+    jammed = trajectory.metadata.get("jammed")
+    status = f"jammed: {jammed}" if jammed else "complete"
     cost = {"simulate_cpu_s": simulated - started, "analyze_cpu_s": time.process_time() - simulated,
             "steps": steps, "note": "CPU seconds of this process; a resumed run counts only its last part"}
     write_results(result, where, {"point": {"phi": phi, "sigma": sigma}, "sweep": spec.name, "cost": cost,
+                                  "status": status,
                                   "source": {"path": str(trajectory_path), "format": "h5md"}},
                   {"mu": trajectory.metadata.get("mu")})
     write_json(progress_file, {"strain": spec.strain, "total": spec.strain, "done": True})

@@ -145,9 +145,14 @@ def run_to_h5md(
     ``checkpoint_seconds`` of wall time and at the end, so the partial file on disk always
     matches a checkpoint. A rerun after a crash continues from the last checkpoint; a finished
     ``out`` is returned untouched. ``progress(strain_done, info)`` is called after each frame.
+
+    A run that jams (reference_sim.JammedError: under stress control the rate stays at or below
+    zero) is a physical outcome: the frames so far are completed into ``out``, whose
+    ``/parameters/jammed`` holds the message, and the JammedError is raised for the caller to
+    report. Any other SimulationError keeps the partial file and checkpoint.
     """
     from cfntool_plugins.h5md import H5MDWriter
-    from reference_sim import Simulation
+    from reference_sim import JammedError, Simulation
 
     out = Path(out)
     if out.exists() and resume:
@@ -193,6 +198,12 @@ def run_to_h5md(
                 flush()
                 last_save = time.monotonic()
         flush()
+    except JammedError as exc:
+        flush()
+        writer.h5["parameters"]["jammed"] = str(exc)
+        writer.close()
+        ckpt.unlink(missing_ok=True)
+        raise
     except BaseException:
         writer.h5.close()  # keep NAME.partial and the last checkpoint for a resume
         raise
@@ -342,8 +353,13 @@ def simulate(phi: float | None, stress: float | None, rate: float | None, n: int
         return
     if Path(out).exists() and not no_resume:
         raise click.ClickException(f"{out} exists and is complete; remove it or pass --no-resume to overwrite")
-    with strain_bar(strain, quiet) as bar:
-        run_to_h5md(spec, out, resume=not no_resume, progress=bar.progress)
+    from reference_sim import JammedError
+
+    try:
+        with strain_bar(strain, quiet) as bar:
+            run_to_h5md(spec, out, resume=not no_resume, progress=bar.progress)
+    except JammedError as exc:
+        raise click.ClickException(f"{exc}; the frames up to the jam are in {out}") from None
     if not quiet:
         click.echo(f"wrote {out}")
 

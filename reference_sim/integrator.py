@@ -27,8 +27,8 @@ I_CONTROL, I_MAXIT, I_REFIT, I_STALLN = range(4)
 N_IPRM = 4
 # float state (sv)
 (V_STRAIN, V_TIME, V_D, V_GAMMA, V_STRAIN_LIST, V_OVERLAP_WIN, V_STRETCH_WIN, V_SIGMA_P, V_SIGMA_I,
- V_OVERLAP) = range(10)
-N_SV = 10
+ V_OVERLAP, V_STALL0) = range(11)
+N_SV = 11
 # integer state (iv)
 I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE, I_SINCE_F, I_ITS_SINCE_F = range(9)
 N_IV = 9
@@ -199,12 +199,14 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
             angle[k] += omega[k] * dt
         sv[V_STRAIN_LIST] += abs(dgam)
         iv[I_STEP] += 1
-        if dgam < prm[P_STALL]:
-            iv[I_STALLC] += 1
-            if iv[I_STALLC] >= iprm[I_STALLN]:
+        # stalled: over a window of stall_steps steps the strain advanced less than
+        # stall_steps * stall_strain_per_step (a crawl near shear jamming, or a rate <= 0)
+        iv[I_STALLC] += 1
+        if iv[I_STALLC] >= iprm[I_STALLN]:
+            if sv[V_STRAIN] - sv[V_STALL0] < iprm[I_STALLN] * prm[P_STALL]:
                 return ST_STALLED
-        else:
             iv[I_STALLC] = 0
+            sv[V_STALL0] = sv[V_STRAIN]
         worst = update_pairs(pos, radii, lx, ly, d, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, dt,
                              prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT], prm[P_MUS], prm[P_MUD],
                              prm[P_TC], pc, mode, frep, fspring)

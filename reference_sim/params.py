@@ -43,8 +43,8 @@ class Params:
     skin: float = 0.4  # neighbour-list skin (units of a)
     max_overlap: float = 0.5  # blow-up guard: an overlap a_i + a_j - r above this (units of a) stops the run
     jam_rate: float | None = None  # stress control: if set, a shear rate <= jam_rate stops the run at once
-    stall_steps: int = 20000  # this many consecutive steps with a strain increment below
-    stall_strain_per_step: float = 1e-9  # ... this value (zero or negative rates included) raise JammedError
+    stall_steps: int = 200000  # JammedError when, over a window of this many steps, the mean strain
+    stall_strain_per_step: float = 1e-8  # ... per step is below this (a crawl near shear jamming, or rate <= 0)
 
     def __post_init__(self) -> None:
         if self.control not in _CONTROLS:

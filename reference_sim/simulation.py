@@ -29,7 +29,7 @@ from .solver import BlockCholesky, factorize, pcg
 from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
 
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
-_CHECKPOINT_VERSION = 1
+_CHECKPOINT_VERSION = 2
 _REORDER_FILL = 1.25  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
 
 
@@ -265,9 +265,9 @@ class Simulation:
                               f"{self.params.target} (contact/repulsion stress {self.sv[itg.V_SIGMA_I]:.4g})",
                               self.strain, self.step, "shear rate")
         if status == itg.ST_STALLED:
-            raise JammedError(f"stalled: strain per step below {self.params.stall_strain_per_step:g} for "
-                              f"{self.params.stall_steps} steps (shear rate {g:.4g})", self.strain, self.step,
-                              "strain increment")
+            raise JammedError(f"stalled: mean strain per step below {self.params.stall_strain_per_step:g} over "
+                              f"the last {self.params.stall_steps} steps (shear rate {g:.4g})", self.strain,
+                              self.step, "strain increment")
         messages = {itg.ST_NONFINITE: ("non-finite velocity, shear rate or time step", "velocity"),
                     itg.ST_OVERLAP: (f"overlap {self.sv[itg.V_OVERLAP]:.4g} a exceeds max_overlap "
                                      f"{self.params.max_overlap}", "overlap"),

@@ -103,3 +103,23 @@ def test_cli_analyze_a_sim_source(tmp_path, monkeypatch):
     summary = json.loads((tmp_path / "res" / "summary.json").read_text())
     assert summary["source"]["format"] == "refsim" and summary["n_frames"] == 3
     assert summary["observables"]["viscosity"]["mean"] > 1.0
+
+
+def test_a_jammed_run_keeps_its_frames(tmp_path):
+    """Shear jamming is a result: the frames before the jam form a complete file that says so."""
+    from reference_sim import JammedError
+
+    spec = small_spec(stress=-1.0, strain=0.05, overrides={"stall_steps": 200})
+    out = tmp_path / "jam.h5md"
+    with pytest.raises(JammedError, match="stalled"):
+        run_to_h5md(spec, out)
+    traj = H5MDTrajectory(out)
+    assert len(traj) >= 1 and "stalled" in traj.metadata["jammed"]
+    assert not checkpoint_path(out).exists()
+
+
+def test_simulate_reports_a_jam(tmp_path):
+    result = CliRunner().invoke(cli, ["simulate", "--phi", "0.72", "--n", "100", "--stress", "-1", "--strain",
+                                      "0.05", "--set", "stall_steps=200", "--out", str(tmp_path / "j.h5md"),
+                                      "--quiet"])
+    assert result.exit_code == 1 and "stalled" in result.output and "frames up to the jam" in result.output

@@ -98,3 +98,11 @@ def test_real_dask_scheduler_and_worker(tmp_path):
         for p in reversed(procs):
             p.terminate()
             p.wait(timeout=30)
+
+
+def test_a_jammed_point_is_a_result_not_a_failure(tmp_path):
+    spec = replace(CI, name="jam", phis=(0.76,), sigmas=(-1.0,), overrides={"stall_steps": 200}, skip_strain=0.0)
+    outcome = run_sweep(spec, tmp_path, scheduler="local", workers=1)
+    assert outcome.done == [(0.76, -1.0)] and not outcome.failed
+    (row,) = collect(tmp_path)
+    assert row["status"].startswith("jammed: stalled")

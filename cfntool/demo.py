@@ -35,7 +35,7 @@ def demo(out_dir: str, quick: bool, quiet: bool) -> None:
     OUT/vtk/trajectory.vtkhdf   the time series for ParaView (File > Open, press play)
     """
     from cfntool_plugins.h5md import H5MDTrajectory
-    from cfntool_plugins.refsim import SimSpec, run_to_h5md, strain_bar
+    from cfntool_plugins.refsim import SimSpec, StrainBar, run_to_h5md
 
     from .analysis import FrameOptions, analyze, plan
     from .cli import progress_bar
@@ -50,7 +50,7 @@ def demo(out_dir: str, quick: bool, quiet: bool) -> None:
     path = out / "trajectory.h5md"
     click.echo(f"demo 1/4: simulate N = {spec.n}, phi_A = {spec.phi}, sigma = {spec.stress} eta0 gdot0, "
                f"{spec.strain} strain -> {path}")
-    with strain_bar(spec.strain, quiet) as bar:
+    with StrainBar(spec.strain, quiet) as bar:
         run_to_h5md(spec, path, progress=bar.progress)
     trajectory = H5MDTrajectory(path)
 

@@ -284,7 +284,7 @@ def open_sim(path: str, **_: Any) -> Any:
     spec = parse_sim_spec(path)
     out = cache_dir() / f"{spec.key()}.h5md"
     if not out.exists():
-        with strain_bar(spec.strain, quiet=False) as bar:
+        with StrainBar(spec.strain, quiet=False) as bar:
             run_to_h5md(spec, out, progress=bar.progress)
     traj = H5MDTrajectory(out)
     traj.path = path
@@ -292,7 +292,7 @@ def open_sim(path: str, **_: Any) -> Any:
 
 
 # -- the command ------------------------------------------------------------------------------------
-class strain_bar:
+class StrainBar:
     """tqdm over strain units with steps/s and the current viscosity."""
 
     def __init__(self, total: float, quiet: bool) -> None:
@@ -308,7 +308,7 @@ class strain_bar:
         self.done = strain_done
         self.bar.set_postfix(steps_s=f"{info['steps_per_s']:.0f}", eta_r=f"{info['viscosity']:.4g}", refresh=False)
 
-    def __enter__(self) -> strain_bar:
+    def __enter__(self) -> StrainBar:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -356,7 +356,7 @@ def simulate(phi: float | None, stress: float | None, rate: float | None, n: int
     from reference_sim import JammedError
 
     try:
-        with strain_bar(strain, quiet) as bar:
+        with StrainBar(strain, quiet) as bar:
             run_to_h5md(spec, out, resume=not no_resume, progress=bar.progress)
     except JammedError as exc:
         raise click.ClickException(f"{exc}; the frames up to the jam are in {out}") from None

@@ -25,8 +25,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-VALIDATION = next((p / "shared" / "validation" for p in (ROOT, ROOT.parent) if (p / "shared").is_dir()),
-                  ROOT.parent / "shared" / "validation")
+VALIDATION = ROOT / "tests" / "fixtures" / "validation"  # the in-repository copy of shared/validation
 CACHE = ROOT / "bench_out" / "geodesic"
 PHI = 0.80
 MEAN_DEGREE = 3.0

@@ -4,7 +4,6 @@ import csv
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import click
@@ -32,12 +31,17 @@ def run(*args):
     return result
 
 
-def test_help_is_fast_and_lists_commands():
-    start = time.perf_counter()
-    out = subprocess.run([CFNTOOL, "--help"], capture_output=True, text=True, check=True)
-    elapsed = time.perf_counter() - start
-    assert "analyze" in out.stdout and "convert" in out.stdout and "plugins" in out.stdout
-    assert elapsed < 1.0, f"cfntool --help took {elapsed:.2f} s"
+def test_help_imports_no_heavy_library():
+    """`cfntool --help` stays fast because numba, igraph, pyvista, vtk, h5py, scipy, matplotlib,
+    dask and gsd are only imported inside the commands that use them (docs/performance.md has
+    the measured start-up time)."""
+    code = ("import sys; from cfntool.cli import main; sys.argv = ['cfntool', '--help']\n"
+            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "heavy = ('numba', 'igraph', 'pyvista', 'vtk', 'h5py', 'scipy', 'matplotlib', 'dask', 'gsd', 'meshio')\n"
+            "print('HEAVY', sorted(m for m in heavy if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "analyze" in out and "convert" in out and "plugins" in out and "simulate" in out
+    assert out.strip().splitlines()[-1] == "HEAVY []"
 
 
 def test_plugins_json_lists_builtins_with_distribution():

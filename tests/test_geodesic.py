@@ -33,7 +33,8 @@ ORACLES = {
         "kept_paths": [[0, 1, 4, 7], [0, 1, 2, 5, 8], [2, 1, 0, 3, 6], [2, 1, 4, 7], [3, 4, 7], [3, 4, 5, 8],
                        [5, 4, 3, 6], [5, 4, 7], [6, 7, 8]]},
 }
-ORACLE_FILES = [
+# the in-repository copy (tests/fixtures/validation) first, then shared/validation next to the repository
+ORACLE_FILES = [Path(__file__).resolve().parent / "fixtures" / "validation" / "geodesic_small.json"] + [
     root / "shared" / "validation" / "geodesic_small.json" for root in Path(__file__).resolve().parents[1:3]
 ]
 
@@ -194,8 +195,7 @@ def test_oracles(name: str, low_memory: bool) -> None:
 
 def test_oracle_file_agrees() -> None:
     found = [p for p in ORACLE_FILES if p.exists()]
-    if not found:
-        pytest.skip("shared/validation/geodesic_small.json not found")
+    assert found, "tests/fixtures/validation/geodesic_small.json is missing"
     assert json.loads(found[0].read_text())["graphs"] == ORACLES
 
 

@@ -11,9 +11,8 @@ from cfntool.cli import cli
 from cfntool_plugins.h5md import H5MDTrajectory
 from cfntool_plugins.refsim import SimSpec, checkpoint_path, open_sim, parse_sim_spec, run_to_h5md
 
-VALIDATION = Path(__file__).resolve().parents[2] / "shared" / "validation"
+VALIDATION = Path(__file__).resolve().parent / "fixtures" / "validation"
 CASE_A = VALIDATION / "D2N100VF0.70Bidi1.4_0.5Square_py1_.dat"
-needs_validation = pytest.mark.skipif(not CASE_A.exists(), reason=f"validation data not found at {VALIDATION}")
 
 
 @pytest.fixture(autouse=True)
@@ -24,7 +23,6 @@ def _commands_attached():
         _load_command_modules()
 
 
-@needs_validation
 def test_strain_zero_prints_lfdem_t0_values():
     oracle = json.loads((VALIDATION / "lfdem_t0.json").read_text())["cases"]["a"]["runs"]["s1"]["t0"]
     result = CliRunner().invoke(cli, ["simulate", "--config", str(CASE_A), "--stress", "1", "--preset", "lfdem",

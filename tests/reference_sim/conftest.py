@@ -1,4 +1,4 @@
-"""Shared fixtures: the LF-DEM oracle (shared/validation next to the repository)."""
+"""Shared fixtures: the LF-DEM oracle (the copy in tests/fixtures/validation of shared/validation)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,13 @@ from pathlib import Path
 
 import pytest
 
-VALIDATION = Path(__file__).parents[2].parent / "shared" / "validation"
+VALIDATION = Path(__file__).resolve().parents[1] / "fixtures" / "validation"
 
 
 @pytest.fixture(scope="session")
 def oracle() -> dict:
     path = VALIDATION / "lfdem_t0.json"
-    if not path.exists():
-        pytest.skip(f"LF-DEM oracle not found: {path} (shared/validation must sit next to the repository)")
+    assert path.exists(), f"LF-DEM oracle missing: {path}"
     return json.loads(path.read_text())
 
 

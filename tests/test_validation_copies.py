@@ -1,0 +1,19 @@
+"""The in-repository oracle copies equal the shared originals (when those sit next to the repository)."""
+
+from pathlib import Path
+
+import pytest
+
+COPIES = Path(__file__).resolve().parent / "fixtures" / "validation"
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "validation"
+FILES = ["geodesic_small.json", "lfdem_t0.json", "D2N100VF0.70Bidi1.4_0.5Square_py1_.dat",
+         "D2N500VF0.76Bidi1.4_0.5Square_1_.dat"]
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_copy_matches_shared(name):
+    assert (COPIES / name).exists()
+    original = SHARED / name
+    if not original.exists():
+        pytest.skip(f"no shared original at {original} (a clean clone): the copy is the oracle")
+    assert (COPIES / name).read_bytes() == original.read_bytes()

@@ -1,4 +1,5 @@
-"""The paper's figures from a sweep directory (see cfntool.sweep): PNG and PDF, written atomically.
+"""The paper's figures from a sweep directory (see cfntool.sweep): PNG and PDF, written atomically,
+and points.csv, the table behind them.
 
 Figure 3 viscosity, 4 edge distributions, 5 geodesic index, 6 voids, 7 void-domain snapshots,
 and mean coordination. Every curve is a mean over the frames of a point after the start-up
@@ -45,9 +46,14 @@ def _by_phi(rows: Sequence[dict[str, Any]]) -> dict[float, list[dict[str, Any]]]
 
 
 def _series(group: list[dict[str, Any]], metric: str, layer: str, quantity: str) -> tuple[np.ndarray, ...]:
+    """sigma, mean and stderr of one quantity over a phi group; points without it (a run that
+    jammed before the analysed window) are NaN, shaped like the others for array quantities."""
     sigma = np.array([r["point"]["sigma"] for r in group])
     pairs = [_metric(r, metric, layer, quantity) for r in group]
-    return sigma, np.array([p[0] for p in pairs], float), np.array([p[1] for p in pairs], float)
+    shape = next((np.shape(m) for m, _ in pairs if np.ndim(m)), ())
+    means = [m if np.ndim(m) else np.full(shape, m) for m, _ in pairs]
+    errs = [e if np.ndim(e) else np.full(shape, e) for _, e in pairs]
+    return sigma, np.array(means, float), np.array(errs, float)
 
 
 def _save(fig: Any, out: Path, name: str) -> list[Path]:
@@ -190,13 +196,50 @@ def figure_snapshots(rows: Sequence[dict[str, Any]], out: Path, layer: str = "no
     return _save(fig, out, "fig7_void_snapshots")
 
 
+TABLE_COLUMNS = [  # (column, metric, layer, quantity)
+    ("z_nonsliding", "edges", "nonsliding", "mean_coordination"),
+    ("z_sliding", "edges", "sliding", "mean_coordination"),
+    ("geodesic_nonsliding", "geodesic", "nonsliding", "index"),
+    ("geodesic_sliding", "geodesic", "sliding", "index"),
+    ("empty_cells_nonsliding", "voids", "nonsliding", "empty_cells"),
+    ("void_domains_nonsliding", "voids", "nonsliding", "void_domains"),
+]
+
+
+def write_table(rows: Sequence[dict[str, Any]], path: Path) -> Path:
+    """One CSV row per point: phi, sigma, status, frames, viscosity and the figure quantities
+    (mean and standard error), and the cost (simulation steps, CPU seconds when recorded)."""
+    import csv
+    import io
+
+    header = ["phi", "sigma", "status", "n_frames", "viscosity", "viscosity_stderr"]
+    for name, *_ in TABLE_COLUMNS:
+        header += [name, f"{name}_stderr"]
+    header += ["steps", "simulate_cpu_s"]
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    for row in rows:
+        cost = row.get("cost", {})
+        line = [row["point"]["phi"], row["point"]["sigma"], str(row.get("status", "complete")).split(":")[0],
+                row["n_frames"], *_observable(row, "viscosity")]
+        for _, metric, layer, quantity in TABLE_COLUMNS:
+            line += [float(v) for v in _metric(row, metric, layer, quantity)]
+        line += [cost.get("steps", ""), cost.get("simulate_cpu_s", "")]
+        writer.writerow(line)
+    from .atomic import write_text
+
+    write_text(path, buf.getvalue())
+    return path
+
+
 def make_figures(sweep_dir: str | Path, out_dir: str | Path) -> list[Path]:
     """Every figure the finished points of a sweep allow; returns the files written."""
     rows = collect(sweep_dir)
     if not rows:
         raise ValueError(f"{sweep_dir}: no finished sweep points (points/*/summary.json)")
     out = Path(out_dir)
-    written = figure_viscosity(rows, out)
+    written = [write_table(rows, out / "points.csv")] + figure_viscosity(rows, out)
     metrics = set().union(*(r["metrics"] for r in rows))
     if "edges" in metrics:
         written += figure_edges(rows, out) + figure_coordination(rows, out)

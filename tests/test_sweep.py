@@ -49,6 +49,7 @@ def test_figures_from_the_sweep(ci_sweep, tmp_path):
     out, _ = ci_sweep
     written = make_figures(out, tmp_path / "figs")
     names = {p.name for p in written}
+    assert "points.csv" in names
     for stem in ("fig3_viscosity", "fig4_edge_distribution", "fig5_geodesic_index", "fig6_voids",
                  "fig7_void_snapshots", "fig_mean_coordination"):
         assert {f"{stem}.png", f"{stem}.pdf"} <= names

@@ -87,10 +87,13 @@ def figure_viscosity(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
     """Figure 3: eta_r vs sigma per phi (log-log) with error bars and a slope-1 (DST) guide.
 
     Points whose run jammed (stress control: the rate fell to 0) are drawn open, from the frames
-    before the jam.
+    before the jam; a point that jammed before the analysed window is an open triangle at the top.
     """
+    from matplotlib.transforms import blended_transform_factory
+
     fig, axes = _figure()
     ax = axes[0, 0]
+    top = blended_transform_factory(ax.transData, ax.transAxes)
     groups = _by_phi(rows)
     for colour, (phi, group) in zip(_colours(len(groups)), groups.items()):
         sigma = np.array([r["point"]["sigma"] for r in group])
@@ -100,6 +103,9 @@ def figure_viscosity(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
         jam = np.array([_jammed(r) for r in group])
         if jam.any():
             ax.plot(sigma[jam], eta[jam], "o", ms=8, mfc="white", color=colour, zorder=3)
+            lost = jam & np.isnan(eta)
+            ax.plot(sigma[lost], np.full(lost.sum(), 0.97), "^", ms=8, mfc="white", color=colour,
+                    transform=top, clip_on=False)
     if any(_jammed(r) for r in rows):
         ax.plot([], [], "o", ms=8, mfc="white", color="grey", label="jammed (rate -> 0)")
     all_sigma = np.array([r["point"]["sigma"] for r in rows])

@@ -29,12 +29,13 @@ def _superlu_ms(sim) -> float:
     import scipy.sparse.linalg as spl
 
     from reference_sim.forces import loads
-    from reference_sim.resistance import assemble
+    from reference_sim.resistance import assemble, natural_order
 
     n = sim.n
     diag = np.zeros((n, 3, 3))
     off = np.zeros((sim.pi.size, 3, 3))
-    assemble(sim.radii, sim.params.sd_coeff, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, diag, off)
+    assemble(sim.radii, sim.params.sd_coeff, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, *natural_order(n, sim.pi.size),
+             diag, off)
     fl = np.zeros((4, 3 * n))
     loads(sim.radii, sim.pos, sim.ly, sim.pi, sim.pj, sim.nvec, sim.rr, sim.kimg, sim.pc, sim.mode, sim.frep,
           sim.fspring, fl)

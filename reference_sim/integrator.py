@@ -15,7 +15,7 @@ from numba import njit
 
 from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_STATIC, loads, relative_surface_velocity, update_pairs
 from .resistance import assemble
-from .solver import drop_small, factorize, pcg
+from .solver import factorize, pcg
 from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
 
 # float parameters (prm)
@@ -38,45 +38,49 @@ ST_OUTPUT, ST_REBUILD, ST_CHUNK, ST_JAMMED, ST_STALLED, ST_NONFINITE, ST_OVERLAP
 
 
 @njit(cache=True)
-def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, diag, off, fl, qp, qi,
-                     perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
-                     pcolptr, prow, pval, r, z, p, ap, work, b2, prm, iprm, sv, iv):
+def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl, qp, qi, qi2,
+                     perm, iperm, rowptr, col, slot, trans, parent, colptr, diag, off, lrow, lval, dinv,
+                     pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv):
     """Assemble and solve at the current configuration; sets sv[V_GAMMA] and the non-affine velocities.
 
     Rate control: qp <- R^{-1}(gamma F_P + F_I) (one right-hand side). Stress control: qp <- R^{-1} F_P at unit
-    rate and qi <- R^{-1} F_I, then gamma from the xy stress. Returns a status (ST_OUTPUT meaning success).
+    rate and qi <- R^{-1} F_I, then gamma from the xy stress. The contact/repulsion solution oscillates from
+    step to step (the stiff contact springs under explicit Euler), so qi is warm-started from its value two
+    steps back (qi2, initial residual ~3 % against ~100 % from the last step); qp from the last step. Returns
+    a status (ST_OUTPUT meaning success).
     """
     n = radii.shape[0]
     ly = prm[P_LY]
-    assemble(radii, prm[P_SD], pi, pj, nvec, pc, mode, diag, off)
+    assemble(radii, prm[P_SD], pi, pj, nvec, pc, mode, iperm, slot, trans, diag, off)
     loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl)
     stress_control = iprm[I_CONTROL] == 1
-    nrhs = 2 if stress_control else 1
-    if stress_control:
-        for t in range(3 * n):
-            b2[0, t] = fl[G_HYDRO, t] + fl[G_DASH, t]
-            b2[1, t] = fl[G_REP, t] + fl[G_CONT, t]
-    else:
-        g = prm[P_TARGET]
-        for t in range(3 * n):
-            b2[0, t] = g * (fl[G_HYDRO, t] + fl[G_DASH, t]) + fl[G_REP, t] + fl[G_CONT, t]
-    x = np.empty((nrhs, 3 * n))
-    x[0] = qp
-    if stress_control:
-        x[1] = qi
-    b = b2[:nrhs]
+    g = prm[P_TARGET]
+    # permuted lanes: stress control lane 0 = F_I (the slower one), lane 1 = F_P
+    for k in range(n):
+        o = 3 * perm[k]
+        for c in range(3):
+            fi = fl[G_REP, o + c] + fl[G_CONT, o + c]
+            fp = fl[G_HYDRO, o + c] + fl[G_DASH, o + c]
+            if stress_control:
+                bw[k, c] = fi
+                bw[k, 3 + c] = fp
+                xw[k, c] = qi2[o + c]
+                xw[k, 3 + c] = qp[o + c]
+            else:
+                bw[k, c] = g * fp + fi
+                xw[k, c] = qp[o + c]
+    nlanes = 2 if stress_control else 1
     for attempt in range(2):
         if iv[I_REFACTOR] != 0:
-            if not factorize(n, perm, diag, off, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr,
-                             lrow, lval, dinv):
+            if not factorize(n, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, prm[P_DROP], pcolptr,
+                             prow, pval):
                 return ST_NOTSPD
-            drop_small(n, colptr, lrow, lval, dinv, prm[P_DROP], pcolptr, prow, pval)
             iv[I_REFACTOR] = 0
             iv[I_NFACTOR] += 1
             iv[I_SINCE_F] = 0
             iv[I_ITS_SINCE_F] = 0
-        its = pcg(diag, pi, pj, off, mode, perm, pcolptr, prow, pval, dinv, b, x, prm[P_TOL], iprm[I_MAXIT],
-                  r[:nrhs], z[:nrhs], p[:nrhs], ap[:nrhs], work[:nrhs])
+        its = pcg(n, diag, off, rowptr, col, pcolptr, prow, pval, dinv, nlanes, bw, xw, prm[P_TOL],
+                  iprm[I_MAXIT], r, z, p, ap)
         iv[I_NSOLVE] += 1
         if its >= 0:
             iv[I_LASTIT] = its
@@ -91,9 +95,16 @@ def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring
         iv[I_REFACTOR] = 1
         if attempt == 1:
             return ST_SOLVER
-    qp[:] = x[0]
+    for k in range(n):
+        o = 3 * perm[k]
+        for c in range(3):
+            if stress_control:
+                qi2[o + c] = qi[o + c]
+                qi[o + c] = xw[k, c]
+                qp[o + c] = xw[k, 3 + c]
+            else:
+                qp[o + c] = xw[k, c]
     if stress_control:
-        qi[:] = x[1]
         s6 = 6.0 * math.pi / prm[P_AREA]
         sp_ = np.zeros(3)
         gu_stress(pi, pj, nvec, pc, mode, qp, sp_)
@@ -115,9 +126,9 @@ def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring
 
 @njit(cache=True)
 def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc, mode, frep, fspring, disp,
-              diag, off, fl, qp, qi, vel, omega,
-              perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
-              pcolptr, prow, pval, r, z, p, ap, work, b2, prm, iprm, sv, iv, strain_stop, max_steps):
+              fl, qp, qi, qi2, vel, omega,
+              perm, iperm, rowptr, col, slot, trans, parent, colptr, diag, off, lrow, lval, dinv,
+              pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv, strain_stop, max_steps):
     """Advance until the strain reaches ``strain_stop`` (ST_OUTPUT) or another status; at most ``max_steps``."""
     n = radii.shape[0]
     lx = prm[P_LX]
@@ -127,9 +138,9 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
     for _ in range(max_steps):
         if sv[V_STRAIN] >= strain_stop:
             return ST_OUTPUT
-        st = solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, diag, off, fl, qp, qi,
-                              perm, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv,
-                              pcolptr, prow, pval, r, z, p, ap, work, b2, prm, iprm, sv, iv)
+        st = solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl, qp, qi, qi2,
+                              perm, iperm, rowptr, col, slot, trans, parent, colptr, diag, off, lrow, lval, dinv,
+                              pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
         if st != ST_OUTPUT:
             return st
         g = sv[V_GAMMA]

@@ -140,27 +140,32 @@ def _block(x, y, yb_col, yb_row, yc, nx, ny, out):
 
 
 @njit(cache=True)
-def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, diag, off):
-    """Resistance matrix R as diagonal blocks ``diag`` (N,3,3) and pair blocks ``off`` (M,3,3) = R[i, j].
+def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, off):
+    """Resistance matrix R as diagonal blocks ``diag`` (N,3,3) and pair blocks ``off`` (M,3,3).
 
     One-body drag diag(a, a, 4/3 a^3) * sd_coeff plus, per interacting pair, the blocks of the lubrication or
-    dashpot resistance (ii, jj onto the diagonal; ij off-diagonal; ji = ij^T).
+    dashpot resistance (ii, jj onto the diagonal; one off-diagonal block per pair, R[j, i] = R[i, j]^T).
+    Particle k's diagonal block goes to diag[didx[k]], pair p's block R[i, j] to off[slot[p]], transposed if
+    trans[p]: the solver's permuted row form (BlockCholesky.iperm, slot, trans), or the natural order with
+    didx = slot = arange and trans all False.
     """
     n = radii.shape[0]
     for k in range(n):
         a = radii[k]
+        kk = didx[k]
         for r in range(3):
             for c in range(3):
-                diag[k, r, c] = 0.0
-        diag[k, 0, 0] = sd_coeff * a
-        diag[k, 1, 1] = sd_coeff * a
-        diag[k, 2, 2] = sd_coeff * (4.0 / 3.0) * a * a * a
+                diag[kk, r, c] = 0.0
+        diag[kk, 0, 0] = sd_coeff * a
+        diag[kk, 1, 1] = sd_coeff * a
+        diag[kk, 2, 2] = sd_coeff * (4.0 / 3.0) * a * a * a
     tmp = np.empty((3, 3))
     for p in range(pi.shape[0]):
+        q = slot[p]
         if mode[p] == MODE_NONE:
             for r in range(3):
                 for c in range(3):
-                    off[p, r, c] = 0.0
+                    off[q, r, c] = 0.0
             continue
         nx = nvec[p, 0]
         ny = nvec[p, 1]
@@ -168,8 +173,8 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, diag, off):
         ya = pc[p, C_YA]
         yb11 = pc[p, C_YB11]
         yb21 = pc[p, C_YB21]
-        i = pi[p]
-        j = pj[p]
+        i = didx[pi[p]]
+        j = didx[pj[p]]
         _block(xa, ya, yb11, yb11, pc[p, C_YC11], nx, ny, tmp)
         for r in range(3):
             for c in range(3):
@@ -179,4 +184,17 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, diag, off):
             for c in range(3):
                 diag[j, r, c] += tmp[r, c]
         # R[i, j]: XA12 = -XA, YA12 = -YA; third column YB_21, third row YB_12 = -YB_11
-        _block(-xa, -ya, yb21, -yb11, pc[p, C_YC12], nx, ny, off[p])
+        _block(-xa, -ya, yb21, -yb11, pc[p, C_YC12], nx, ny, tmp)
+        if trans[p]:
+            for r in range(3):
+                for c in range(3):
+                    off[q, r, c] = tmp[c, r]
+        else:
+            for r in range(3):
+                for c in range(3):
+                    off[q, r, c] = tmp[r, c]
+
+
+def natural_order(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(didx, slot, trans) for ``assemble`` in the natural order: diag[k] = R[k, k], off[p] = R[pi[p], pj[p]]."""
+    return np.arange(n, dtype=np.int64), np.arange(m, dtype=np.int64), np.zeros(m, np.bool_)

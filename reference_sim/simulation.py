@@ -25,11 +25,11 @@ from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_FRICTIONLESS, STATE_SL
 from .neighbours import find_pairs, interaction_range
 from .params import Params
 from .resistance import MODE_CONTACT, N_STEP, assemble, static_table
-from .solver import BlockCholesky, factorize, pcg
+from .solver import BlockCholesky
 from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
 
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
-_CHECKPOINT_VERSION = 2
+_CHECKPOINT_VERSION = 3
 _REORDER_FILL = 1.25  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
 
 
@@ -113,6 +113,7 @@ class Simulation:
         self.disp = np.zeros((n, 2))
         self.qp = np.zeros(3 * n)
         self.qi = np.zeros(3 * n)
+        self.qi2 = np.zeros(3 * n)  # qi two steps back (the warm start of the next solve)
         self.kn = params.kn_initial
         self.kt = params.kt_ratio * self.kn
         self.sv = np.zeros(itg.N_SV)
@@ -178,8 +179,6 @@ class Simulation:
         self.mode = np.zeros(m, np.int8)
         self.frep = np.zeros(m)
         self.fspring = np.zeros((m, 4))
-        self.diag = np.zeros((self.n, 3, 3))
-        self.off = np.zeros((m, 3, 3))
 
     def _update_pairs_static(self) -> None:
         p = self.params
@@ -239,24 +238,22 @@ class Simulation:
         return prm, iprm
 
     def _workspace(self) -> tuple[np.ndarray, ...]:
-        n3 = 3 * self.n
-        if self._work.get("n3") != n3:
-            self._work = {"n3": n3, "arrays": (np.zeros((2, n3)), np.zeros((2, n3)), np.zeros((2, n3)),
-                                               np.zeros((2, n3)), np.zeros((2, self.n, 3)), np.zeros((2, n3)),
-                                               np.zeros((4, n3)))}
+        """PCG vectors r, z, p, ap, the permuted solution x and right-hand side b (N, 6 lanes), loads (4, 3N)."""
+        n = self.n
+        if self._work.get("n") != n:
+            self._work = {"n": n, "arrays": tuple(np.zeros((n, 6)) for _ in range(6)) + (np.zeros((4, 3 * n)),)}
         return self._work["arrays"]
 
     def _advance(self, strain_stop: float, max_steps: int = 50000) -> int:
         prm, iprm = self._prm()
-        r, z, p, ap, work, b2, fl = self._workspace()
+        r, z, p, ap, xw, bw, fl = self._workspace()
         c = self.chol
         return itg.run_steps(self.pos, self.angle, self.radii, self.pi, self.pj, self.sc, self.nvec, self.rr,
                              self.hh, self.kimg, self.state, self.xi, self.wrel, self.pc, self.mode, self.frep,
-                             self.fspring, self.disp, self.diag, self.off, fl, self.qp, self.qi, self.vel,
-                             self.omega, c.perm, c.arow_ptr, c.arow_col, c.arow_pair, c.arow_trans, c.parent,
-                             c.colptr, c.lrow, c.lval, c.dinv, c.pcolptr, c.prow, c.pval, r, z, p, ap, work, b2,
-                             prm, iprm, self.sv,
-                             self.iv, float(strain_stop), int(max_steps))
+                             self.fspring, self.disp, fl, self.qp, self.qi, self.qi2, self.vel, self.omega,
+                             c.perm, c.iperm, c.rowptr, c.col, c.slot, c.trans, c.parent, c.colptr, c.diag, c.off,
+                             c.lrow, c.lval, c.dinv, c.pcolptr, c.prow, c.pval, r, z, p, ap, xw, bw, prm, iprm,
+                             self.sv, self.iv, float(strain_stop), int(max_steps))
 
     def _raise(self, status: int) -> None:
         g = float(self.sv[itg.V_GAMMA])
@@ -311,26 +308,26 @@ class Simulation:
         """
         p = self.params
         n = self.n
-        diag = np.zeros_like(self.diag)
-        off = np.zeros_like(self.off)
-        assemble(self.radii, p.sd_coeff, self.pi, self.pj, self.nvec, self.pc, self.mode, diag, off)
+        c = self.chol.fresh()
+        assemble(self.radii, p.sd_coeff, self.pi, self.pj, self.nvec, self.pc, self.mode, c.iperm, c.slot, c.trans,
+                 c.diag, c.off)
         fl = np.zeros((4, 3 * n))
         loads(self.radii, self.pos, self.ly, self.pi, self.pj, self.nvec, self.rr, self.kimg, self.pc, self.mode,
               self.frep, self.fspring, fl)
-        c = self.chol
-        lval = np.zeros_like(c.lval)
-        lrow = np.zeros_like(c.lrow)
-        dinv = np.zeros_like(c.dinv)
-        if not factorize(n, c.perm, diag, off, c.arow_ptr, c.arow_col, c.arow_pair, c.arow_trans, c.parent,
-                         c.colptr, lrow, lval, dinv):
+        if not c.factor():
             raise SimulationError("resistance matrix not positive definite", self.strain, self.step,
                                   "factorisation")
         q = np.zeros((4, 3 * n))
-        ws = [np.zeros((4, 3 * n)) for _ in range(4)] + [np.zeros((4, n, 3))]
-        its = pcg(diag, self.pi, self.pj, off, self.mode, c.perm, c.colptr, lrow, lval, dinv, fl, q,
-                  min(1e-12, p.solver_tol), 100, *ws)
-        if its < 0:
-            raise SimulationError("PCG failed on a fresh factorisation", self.strain, self.step, "solver")
+        its = 0
+        for ga, gb in ((G_HYDRO, G_DASH), (G_REP, G_CONT)):  # two lanes per solve, permuted
+            b = np.concatenate([fl[ga].reshape(n, 3)[c.perm], fl[gb].reshape(n, 3)[c.perm]], axis=1)
+            x = np.zeros((n, 6))
+            k = c.solve(b, x, 2, min(1e-12, p.solver_tol), 100)
+            if k < 0:
+                raise SimulationError("PCG failed on a fresh factorisation", self.strain, self.step, "solver")
+            its = max(its, k)
+            q[ga].reshape(n, 3)[c.perm] = x[:, :3]
+            q[gb].reshape(n, 3)[c.perm] = x[:, 3:]
         area = self.lx * self.ly
         s6 = 6.0 * math.pi / area
         sig = {g: np.zeros(3) for g in GROUPS}
@@ -460,10 +457,9 @@ class Simulation:
             k += 1
 
     # ---------------------------------------------------------------------------------------------- checkpoints
-    _ARRAYS = ("radii", "pos", "angle", "vel", "omega", "disp", "qp", "qi", "sv", "iv", "pi", "pj", "sc", "nvec",
-               "rr", "hh", "kimg", "state", "xi", "wrel", "pc", "mode", "frep", "fspring", "diag", "off")
-    _CHOL = ("perm", "arow_ptr", "arow_col", "arow_pair", "arow_trans", "parent", "colptr", "lrow", "lval", "dinv",
-             "pcolptr", "prow", "pval")
+    _ARRAYS = ("radii", "pos", "angle", "vel", "omega", "disp", "qp", "qi", "qi2", "sv", "iv", "pi", "pj", "sc",
+               "nvec", "rr", "hh", "kimg", "state", "xi", "wrel", "pc", "mode", "frep", "fspring")
+    _CHOL = BlockCholesky.SYMBOLIC + BlockCholesky.NUMERIC
 
     def save_checkpoint(self, path: str | os.PathLike[str]) -> None:
         """Everything needed to resume bit-for-bit, as one .npz written atomically (temp file + os.replace)."""

@@ -1,7 +1,12 @@
 """Sparse SPD solver for the 3N x 3N resistance matrix: block (3x3) Cholesky with a fill-reducing ordering,
-used directly or as the preconditioner of a block-vector conjugate-gradient iteration.
+used as the preconditioner of a conjugate-gradient iteration on one or two right-hand sides at once.
 
-The matrix is given as diagonal blocks (N,3,3) and pair blocks (M,3,3) (R[i, j] of pair (i, j), i < j).
+Everything runs in the permuted (elimination) order. The matrix is assembled straight into it: diagonal
+blocks ``diag`` (N,3,3) and, per candidate pair, one strictly lower block in a row-form slot of ``off``
+(M,3,3), so the factorisation and the matvec read contiguous blocks without pair indirection or
+transposition. Vectors are (N, 6): permuted particle k holds lane 0 in columns 0-2 and lane 1 in columns
+3-5, and each matrix or factor block is loaded once for both lanes.
+
 A factorisation of an older matrix remains an excellent preconditioner for a few time steps, so the
 simulation refactorises only when CG needs more than a few iterations.
 """
@@ -13,146 +18,48 @@ import math
 import numpy as np
 from numba import njit
 
-# --------------------------------------------------------------------------------------------------------------
-# ordering: geometric nested dissection on the particle graph
-
-
-@njit(cache=True)
-def _nd_recurse(idx, xs, ys, adj_ptr, adj, side, order, pos_out, lo, hi, leaf):
-    """Order idx[lo:hi]; separators last. Writes into order starting at pos_out[0]."""
-    m = hi - lo
-    if m <= leaf:
-        for t in range(lo, hi):
-            order[pos_out[0]] = idx[t]
-            pos_out[0] += 1
-        return
-    sub = idx[lo:hi].copy()
-    xmin = xs[sub].min()
-    xmax = xs[sub].max()
-    ymin = ys[sub].min()
-    ymax = ys[sub].max()
-    key = xs[sub] if xmax - xmin >= ymax - ymin else ys[sub]
-    srt = np.argsort(key)
-    sub = sub[srt]
-    half = m // 2
-    for t in range(m):
-        side[sub[t]] = 1 if t < half else 2
-    # separator: nodes of part 1 with a neighbour in part 2
-    nsep = 0
-    for t in range(half):
-        v = sub[t]
-        for q in range(adj_ptr[v], adj_ptr[v + 1]):
-            if side[adj[q]] == 2:
-                side[v] = 3
-                nsep += 1
-                break
-    a = lo
-    for t in range(m):
-        if side[sub[t]] == 1:
-            idx[a] = sub[t]
-            a += 1
-    b = a
-    for t in range(m):
-        if side[sub[t]] == 2:
-            idx[b] = sub[t]
-            b += 1
-    c = b
-    for t in range(m):
-        if side[sub[t]] == 3:
-            idx[c] = sub[t]
-            c += 1
-    for t in range(m):
-        side[sub[t]] = 0
-    if a - lo == 0 or b - a == 0:  # degenerate split: stop recursing
-        for t in range(lo, hi):
-            order[pos_out[0]] = idx[t]
-            pos_out[0] += 1
-        return
-    _nd_recurse(idx, xs, ys, adj_ptr, adj, side, order, pos_out, lo, a, leaf)
-    _nd_recurse(idx, xs, ys, adj_ptr, adj, side, order, pos_out, a, b, leaf)
-    for t in range(b, c):
-        order[pos_out[0]] = idx[t]
-        pos_out[0] += 1
-
-
-@njit(cache=True)
-def _adjacency(n, pi, pj):
-    deg = np.zeros(n + 1, np.int64)
-    for p in range(pi.shape[0]):
-        deg[pi[p] + 1] += 1
-        deg[pj[p] + 1] += 1
-    ptr = np.cumsum(deg)
-    fill = ptr[:-1].copy()
-    adj = np.empty(2 * pi.shape[0], np.int64)
-    for p in range(pi.shape[0]):
-        adj[fill[pi[p]]] = pj[p]
-        fill[pi[p]] += 1
-        adj[fill[pj[p]]] = pi[p]
-        fill[pj[p]] += 1
-    return ptr, adj
-
-
-@njit(cache=True)
-def nested_dissection(pos, n, pi, pj, leaf=8):
-    """Fill-reducing elimination order: recursive coordinate bisection, separator = part-1 nodes touching part 2.
-
-    Periodic images need no special case: the boundary vertices of a part include both cut lines.
-    Returns perm (new -> old).
-    """
-    ptr, adj = _adjacency(n, pi, pj)
-    idx = np.arange(n)
-    side = np.zeros(n, np.int8)
-    order = np.empty(n, np.int64)
-    pos_out = np.zeros(1, np.int64)
-    _nd_recurse(idx, pos[:, 0].copy(), pos[:, 1].copy(), ptr, adj, side, order, pos_out, 0, n, leaf)
-    return order
-
-
-# --------------------------------------------------------------------------------------------------------------
-# symbolic analysis
+# FMA contraction and reassociation change results at round-off only, far below the CG tolerance. No
+# finite-math flags: the positive-definiteness tests rely on comparisons with NaN.
+_FAST = {"contract"}
 
 
 @njit(cache=True)
 def symbolic(n, pi, pj, perm):
-    """Pattern of the permuted lower triangle (row form) and the elimination tree with column counts.
+    """Row-form pattern of the permuted lower triangle, elimination tree and column counts of L.
 
-    Returns (arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr) where row k of the permuted matrix holds
-    blocks at columns arow_col (< k) taken from pair arow_pair, transposed if arow_trans.
+    Returns (iperm, rowptr, col, slot, trans, parent, colptr). Row k of the permuted matrix holds the blocks in
+    slots rowptr[k]:rowptr[k+1] with columns col (< k, ascending). Pair p lands in slot[p], as R[j, i] =
+    R[i, j]^T if trans[p].
     """
     iperm = np.empty(n, np.int64)
     for k in range(n):
         iperm[perm[k]] = k
     m = pi.shape[0]
+    rowv = np.empty(m, np.int64)
+    colv = np.empty(m, np.int64)
+    trans = np.empty(m, np.bool_)
+    for p in range(m):
+        a = iperm[pi[p]]
+        b = iperm[pj[p]]
+        rowv[p] = max(a, b)
+        colv[p] = min(a, b)
+        trans[p] = a < b
+    order = np.argsort(rowv * n + colv)
+    slot = np.empty(m, np.int64)
+    col = np.empty(m, np.int64)
     cnt = np.zeros(n + 1, np.int64)
-    for p in range(m):
-        a = iperm[pi[p]]
-        b = iperm[pj[p]]
-        cnt[max(a, b) + 1] += 1
-    arow_ptr = np.cumsum(cnt)
-    fill = arow_ptr[:-1].copy()
-    arow_col = np.empty(m, np.int64)
-    arow_pair = np.empty(m, np.int64)
-    arow_trans = np.empty(m, np.bool_)
-    for p in range(m):
-        a = iperm[pi[p]]
-        b = iperm[pj[p]]
-        if a > b:  # row a, column b: block R[i, j]
-            q = fill[a]
-            arow_col[q] = b
-            arow_trans[q] = False
-            fill[a] += 1
-        else:  # row b, column a: block R[j, i] = R[i, j]^T
-            q = fill[b]
-            arow_col[q] = a
-            arow_trans[q] = True
-            fill[b] += 1
-        arow_pair[q] = p
+    for t in range(m):
+        p = order[t]
+        slot[p] = t
+        col[t] = colv[p]
+        cnt[rowv[p] + 1] += 1
+    rowptr = np.cumsum(cnt)
     # elimination tree (Liu, path compression)
     parent = -np.ones(n, np.int64)
     ancestor = -np.ones(n, np.int64)
     for k in range(n):
-        for q in range(arow_ptr[k], arow_ptr[k + 1]):
-            i = arow_col[q]
+        for q in range(rowptr[k], rowptr[k + 1]):
+            i = col[q]
             while i != -1 and i < k:
                 inext = ancestor[i]
                 ancestor[i] = k
@@ -164,8 +71,8 @@ def symbolic(n, pi, pj, perm):
     mark = -np.ones(n, np.int64)
     for k in range(n):
         mark[k] = k
-        for q in range(arow_ptr[k], arow_ptr[k + 1]):
-            i = arow_col[q]
+        for q in range(rowptr[k], rowptr[k + 1]):
+            i = col[q]
             while mark[i] != k:
                 colcount[i] += 1
                 mark[i] = k
@@ -173,28 +80,23 @@ def symbolic(n, pi, pj, perm):
     colptr = np.zeros(n + 1, np.int64)
     for k in range(n):
         colptr[k + 1] = colptr[k] + colcount[k]
-    return arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr
-
-
-# --------------------------------------------------------------------------------------------------------------
-# numeric factorisation (up-looking, 3x3 blocks)
+    return iperm, rowptr, col, slot, trans, parent, colptr
 
 
 @njit(cache=True, inline="always")
-def _chol3_inv(d, out):
-    """out = L^{-1} with d = L L^T (3x3, lower); returns False if d is not positive definite."""
-    l00 = d[0, 0]
-    if not l00 > 0.0:
+def _chol3_inv(d00, d10, d11, d20, d21, d22, out):
+    """out = L^{-1} with d = L L^T (3x3, lower part given); returns False if d is not positive definite."""
+    if not d00 > 0.0:
         return False
-    l00 = math.sqrt(l00)
-    l10 = d[1, 0] / l00
-    l20 = d[2, 0] / l00
-    t = d[1, 1] - l10 * l10
+    l00 = math.sqrt(d00)
+    l10 = d10 / l00
+    l20 = d20 / l00
+    t = d11 - l10 * l10
     if not t > 0.0:
         return False
     l11 = math.sqrt(t)
-    l21 = (d[2, 1] - l20 * l10) / l11
-    t = d[2, 2] - l20 * l20 - l21 * l21
+    l21 = (d21 - l20 * l10) / l11
+    t = d22 - l20 * l20 - l21 * l21
     if not t > 0.0:
         return False
     l22 = math.sqrt(t)
@@ -216,31 +118,31 @@ def _chol3_inv(d, out):
     return True
 
 
-@njit(cache=True)
-def factorize(n, perm, diag, off, arow_ptr, arow_col, arow_pair, arow_trans, parent, colptr, lrow, lval, dinv):
-    """Numeric block Cholesky P R P^T = L L^T into (lrow, lval) by columns and dinv = L_kk^{-1}; False if not SPD."""
+@njit(cache=True, fastmath=_FAST)
+def factorize(n, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval):
+    """Up-looking block Cholesky of the permuted matrix, P R P^T = L L^T: off-diagonal L blocks by columns in
+    (lrow, lval), dinv = L_kk^{-1}. Then the preconditioner copy (pcolptr, prow, pval) without the blocks whose
+    effect |L_kk^{-1} L_kj|_F is below ``tau``. Returns False if the matrix is not positive definite.
+
+    Measured on N = 500 (phi 0.76): tau = 1e-3 keeps about 60 % of the blocks and leaves the PCG residual
+    history unchanged to plotting accuracy.
+    """
     x = np.zeros((n, 3, 3))
     nxt = colptr[:-1].copy()
     mark = -np.ones(n, np.int64)
     stack = np.empty(n, np.int64)
     path = np.empty(n, np.int64)
-    d = np.empty((3, 3))
-    lkj = np.empty((3, 3))
+    keep = np.empty(colptr[n], np.bool_)
+    tau2 = tau * tau
     for k in range(n):
         # scatter row k of A and find its pattern (ereach) in topological order
         top = n
         mark[k] = k
-        for q in range(arow_ptr[k], arow_ptr[k + 1]):
-            i = arow_col[q]
-            blk = off[arow_pair[q]]
-            if arow_trans[q]:
-                for r in range(3):
-                    for c in range(3):
-                        x[i, r, c] = blk[c, r]
-            else:
-                for r in range(3):
-                    for c in range(3):
-                        x[i, r, c] = blk[r, c]
+        for q in range(rowptr[k], rowptr[k + 1]):
+            i = col[q]
+            for r in range(3):
+                for c in range(3):
+                    x[i, r, c] = off[q, r, c]
             ln = 0
             while mark[i] != k:
                 path[ln] = i
@@ -251,229 +153,354 @@ def factorize(n, perm, diag, off, arow_ptr, arow_col, arow_pair, arow_trans, par
                 ln -= 1
                 top -= 1
                 stack[top] = path[ln]
-        ko = perm[k]
-        for r in range(3):
-            for c in range(3):
-                d[r, c] = diag[ko, r, c]
+        d00 = diag[k, 0, 0]
+        d10 = diag[k, 1, 0]
+        d11 = diag[k, 1, 1]
+        d20 = diag[k, 2, 0]
+        d21 = diag[k, 2, 1]
+        d22 = diag[k, 2, 2]
         for t in range(top, n):
             j = stack[t]
-            # L_kj = X_j L_jj^{-T}
-            xj = x[j]
-            dj = dinv[j]
+            # L_kj = X_j L_jj^{-T} (dinv_j lower triangular)
+            e00 = dinv[j, 0, 0]
+            e10 = dinv[j, 1, 0]
+            e11 = dinv[j, 1, 1]
+            e20 = dinv[j, 2, 0]
+            e21 = dinv[j, 2, 1]
+            e22 = dinv[j, 2, 2]
+            l00 = x[j, 0, 0] * e00
+            l01 = x[j, 0, 0] * e10 + x[j, 0, 1] * e11
+            l02 = x[j, 0, 0] * e20 + x[j, 0, 1] * e21 + x[j, 0, 2] * e22
+            l10 = x[j, 1, 0] * e00
+            l11 = x[j, 1, 0] * e10 + x[j, 1, 1] * e11
+            l12 = x[j, 1, 0] * e20 + x[j, 1, 1] * e21 + x[j, 1, 2] * e22
+            l20 = x[j, 2, 0] * e00
+            l21 = x[j, 2, 0] * e10 + x[j, 2, 1] * e11
+            l22 = x[j, 2, 0] * e20 + x[j, 2, 1] * e21 + x[j, 2, 2] * e22
             for r in range(3):
                 for c in range(3):
-                    s = 0.0
-                    for e in range(c + 1):
-                        s += xj[r, e] * dj[c, e]
-                    lkj[r, c] = s
-            for r in range(3):
-                for c in range(3):
-                    xj[r, c] = 0.0
+                    x[j, r, c] = 0.0
+            # X_i -= L_kj L_ij^T for the rows i < k already in column j
             for q in range(colptr[j], nxt[j]):
                 i = lrow[q]
-                li = lval[q]
-                xi = x[i]
-                for r in range(3):
-                    for c in range(3):
-                        xi[r, c] -= lkj[r, 0] * li[c, 0] + lkj[r, 1] * li[c, 1] + lkj[r, 2] * li[c, 2]
-            for r in range(3):
-                for c in range(r + 1):
-                    d[r, c] -= lkj[r, 0] * lkj[c, 0] + lkj[r, 1] * lkj[c, 1] + lkj[r, 2] * lkj[c, 2]
+                m00 = lval[q, 0, 0]
+                m01 = lval[q, 0, 1]
+                m02 = lval[q, 0, 2]
+                m10 = lval[q, 1, 0]
+                m11 = lval[q, 1, 1]
+                m12 = lval[q, 1, 2]
+                m20 = lval[q, 2, 0]
+                m21 = lval[q, 2, 1]
+                m22 = lval[q, 2, 2]
+                x[i, 0, 0] -= l00 * m00 + l01 * m01 + l02 * m02
+                x[i, 0, 1] -= l00 * m10 + l01 * m11 + l02 * m12
+                x[i, 0, 2] -= l00 * m20 + l01 * m21 + l02 * m22
+                x[i, 1, 0] -= l10 * m00 + l11 * m01 + l12 * m02
+                x[i, 1, 1] -= l10 * m10 + l11 * m11 + l12 * m12
+                x[i, 1, 2] -= l10 * m20 + l11 * m21 + l12 * m22
+                x[i, 2, 0] -= l20 * m00 + l21 * m01 + l22 * m02
+                x[i, 2, 1] -= l20 * m10 + l21 * m11 + l22 * m12
+                x[i, 2, 2] -= l20 * m20 + l21 * m21 + l22 * m22
+            d00 -= l00 * l00 + l01 * l01 + l02 * l02
+            d10 -= l10 * l00 + l11 * l01 + l12 * l02
+            d11 -= l10 * l10 + l11 * l11 + l12 * l12
+            d20 -= l20 * l00 + l21 * l01 + l22 * l02
+            d21 -= l20 * l10 + l21 * l11 + l22 * l12
+            d22 -= l20 * l20 + l21 * l21 + l22 * l22
             q = nxt[j]
             lrow[q] = k
-            for r in range(3):
-                for c in range(3):
-                    lval[q, r, c] = lkj[r, c]
+            lval[q, 0, 0] = l00
+            lval[q, 0, 1] = l01
+            lval[q, 0, 2] = l02
+            lval[q, 1, 0] = l10
+            lval[q, 1, 1] = l11
+            lval[q, 1, 2] = l12
+            lval[q, 2, 0] = l20
+            lval[q, 2, 1] = l21
+            lval[q, 2, 2] = l22
             nxt[j] += 1
-        if not _chol3_inv(d, dinv[k]):
+        if not _chol3_inv(d00, d10, d11, d20, d21, d22, dinv[k]):
             return False
+        # thinning: keep the blocks of row k with |L_kk^{-1} L_kj|_F >= tau
+        g00 = dinv[k, 0, 0]
+        g10 = dinv[k, 1, 0]
+        g11 = dinv[k, 1, 1]
+        g20 = dinv[k, 2, 0]
+        g21 = dinv[k, 2, 1]
+        g22 = dinv[k, 2, 2]
+        for t in range(top, n):
+            q = nxt[stack[t]] - 1
+            s = 0.0
+            for c in range(3):
+                v0 = g00 * lval[q, 0, c]
+                v1 = g10 * lval[q, 0, c] + g11 * lval[q, 1, c]
+                v2 = g20 * lval[q, 0, c] + g21 * lval[q, 1, c] + g22 * lval[q, 2, c]
+                s += v0 * v0 + v1 * v1 + v2 * v2
+            keep[q] = s >= tau2
+    m = 0
+    for j in range(n):
+        pcolptr[j] = m
+        for q in range(colptr[j], colptr[j + 1]):
+            if keep[q]:
+                prow[m] = lrow[q]
+                for r in range(3):
+                    for c in range(3):
+                        pval[m, r, c] = lval[q, r, c]
+                m += 1
+    pcolptr[n] = m
     return True
 
 
-@njit(cache=True)
-def drop_small(n, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval):
-    """Copy of L without the blocks whose effect |L_kk^{-1} L_kj| is below ``tau`` (a sparser preconditioner).
-
-    Measured on N = 500 (phi 0.76): tau = 1e-3 keeps about 60 % of the blocks and leaves the PCG residual
-    history unchanged to plotting accuracy. Returns the number of blocks kept.
-    """
-    m = 0
-    pcolptr[0] = 0
+@njit(cache=True, fastmath=_FAST)
+def precondition(n, colptr, lrow, lval, dinv, w, two):
+    """w <- (L L^T)^{-1} w (permuted order), lane 0 and, if ``two``, lane 1."""
     for j in range(n):
+        e00 = dinv[j, 0, 0]
+        e10 = dinv[j, 1, 0]
+        e11 = dinv[j, 1, 1]
+        e20 = dinv[j, 2, 0]
+        e21 = dinv[j, 2, 1]
+        e22 = dinv[j, 2, 2]
+        y0 = w[j, 0]
+        y1 = w[j, 1]
+        y2 = w[j, 2]
+        z0 = e00 * y0
+        z1 = e10 * y0 + e11 * y1
+        z2 = e20 * y0 + e21 * y1 + e22 * y2
+        w[j, 0] = z0
+        w[j, 1] = z1
+        w[j, 2] = z2
+        u0 = 0.0
+        u1 = 0.0
+        u2 = 0.0
+        if two:
+            y0 = w[j, 3]
+            y1 = w[j, 4]
+            y2 = w[j, 5]
+            u0 = e00 * y0
+            u1 = e10 * y0 + e11 * y1
+            u2 = e20 * y0 + e21 * y1 + e22 * y2
+            w[j, 3] = u0
+            w[j, 4] = u1
+            w[j, 5] = u2
         for q in range(colptr[j], colptr[j + 1]):
             i = lrow[q]
-            li = lval[q]
-            di = dinv[i]
-            s = 0.0
-            for r in range(3):
-                for c in range(3):
-                    v = di[r, 0] * li[0, c] + di[r, 1] * li[1, c] + di[r, 2] * li[2, c]
-                    s += v * v
-            if s >= tau * tau:
-                prow[m] = i
-                for r in range(3):
-                    for c in range(3):
-                        pval[m, r, c] = li[r, c]
-                m += 1
-        pcolptr[j + 1] = m
-    return m
-
-
-@njit(cache=True, fastmath={"contract", "reassoc"})
-def apply_inverse(n, perm, colptr, lrow, lval, dinv, b, out, work, skip):
-    """out = (P^T L L^T P)^{-1} b for the rows s of b (nrhs, 3N) with skip[s] False."""
-    nrhs = b.shape[0]
-    for s in range(nrhs):
-        for k in range(n):
-            ko = perm[k]
-            work[s, k, 0] = b[s, 3 * ko]
-            work[s, k, 1] = b[s, 3 * ko + 1]
-            work[s, k, 2] = b[s, 3 * ko + 2]
-    for j in range(n):
-        dj = dinv[j]
-        for s in range(nrhs):
-            if skip[s]:
-                continue
-            y0 = work[s, j, 0]
-            y1 = work[s, j, 1]
-            y2 = work[s, j, 2]
-            z0 = dj[0, 0] * y0
-            z1 = dj[1, 0] * y0 + dj[1, 1] * y1
-            z2 = dj[2, 0] * y0 + dj[2, 1] * y1 + dj[2, 2] * y2
-            work[s, j, 0] = z0
-            work[s, j, 1] = z1
-            work[s, j, 2] = z2
-            for q in range(colptr[j], colptr[j + 1]):
-                i = lrow[q]
-                li = lval[q]
-                work[s, i, 0] -= li[0, 0] * z0 + li[0, 1] * z1 + li[0, 2] * z2
-                work[s, i, 1] -= li[1, 0] * z0 + li[1, 1] * z1 + li[1, 2] * z2
-                work[s, i, 2] -= li[2, 0] * z0 + li[2, 1] * z1 + li[2, 2] * z2
+            m00 = lval[q, 0, 0]
+            m01 = lval[q, 0, 1]
+            m02 = lval[q, 0, 2]
+            m10 = lval[q, 1, 0]
+            m11 = lval[q, 1, 1]
+            m12 = lval[q, 1, 2]
+            m20 = lval[q, 2, 0]
+            m21 = lval[q, 2, 1]
+            m22 = lval[q, 2, 2]
+            w[i, 0] -= m00 * z0 + m01 * z1 + m02 * z2
+            w[i, 1] -= m10 * z0 + m11 * z1 + m12 * z2
+            w[i, 2] -= m20 * z0 + m21 * z1 + m22 * z2
+            if two:
+                w[i, 3] -= m00 * u0 + m01 * u1 + m02 * u2
+                w[i, 4] -= m10 * u0 + m11 * u1 + m12 * u2
+                w[i, 5] -= m20 * u0 + m21 * u1 + m22 * u2
     for j in range(n - 1, -1, -1):
-        dj = dinv[j]
-        for s in range(nrhs):
-            if skip[s]:
-                continue
-            y0 = work[s, j, 0]
-            y1 = work[s, j, 1]
-            y2 = work[s, j, 2]
-            for q in range(colptr[j], colptr[j + 1]):
-                i = lrow[q]
-                li = lval[q]
-                x0 = work[s, i, 0]
-                x1 = work[s, i, 1]
-                x2 = work[s, i, 2]
-                y0 -= li[0, 0] * x0 + li[1, 0] * x1 + li[2, 0] * x2
-                y1 -= li[0, 1] * x0 + li[1, 1] * x1 + li[2, 1] * x2
-                y2 -= li[0, 2] * x0 + li[1, 2] * x1 + li[2, 2] * x2
-            work[s, j, 0] = dj[0, 0] * y0 + dj[1, 0] * y1 + dj[2, 0] * y2
-            work[s, j, 1] = dj[1, 1] * y1 + dj[2, 1] * y2
-            work[s, j, 2] = dj[2, 2] * y2
-    for s in range(nrhs):
-        for k in range(n):
-            ko = perm[k]
-            out[s, 3 * ko] = work[s, k, 0]
-            out[s, 3 * ko + 1] = work[s, k, 1]
-            out[s, 3 * ko + 2] = work[s, k, 2]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        for q in range(colptr[j], colptr[j + 1]):
+            i = lrow[q]
+            m00 = lval[q, 0, 0]
+            m01 = lval[q, 0, 1]
+            m02 = lval[q, 0, 2]
+            m10 = lval[q, 1, 0]
+            m11 = lval[q, 1, 1]
+            m12 = lval[q, 1, 2]
+            m20 = lval[q, 2, 0]
+            m21 = lval[q, 2, 1]
+            m22 = lval[q, 2, 2]
+            x0 = w[i, 0]
+            x1 = w[i, 1]
+            x2 = w[i, 2]
+            s0 += m00 * x0 + m10 * x1 + m20 * x2
+            s1 += m01 * x0 + m11 * x1 + m21 * x2
+            s2 += m02 * x0 + m12 * x1 + m22 * x2
+            if two:
+                x0 = w[i, 3]
+                x1 = w[i, 4]
+                x2 = w[i, 5]
+                t0 += m00 * x0 + m10 * x1 + m20 * x2
+                t1 += m01 * x0 + m11 * x1 + m21 * x2
+                t2 += m02 * x0 + m12 * x1 + m22 * x2
+        e00 = dinv[j, 0, 0]
+        e10 = dinv[j, 1, 0]
+        e11 = dinv[j, 1, 1]
+        e20 = dinv[j, 2, 0]
+        e21 = dinv[j, 2, 1]
+        e22 = dinv[j, 2, 2]
+        y0 = w[j, 0] - s0
+        y1 = w[j, 1] - s1
+        y2 = w[j, 2] - s2
+        w[j, 0] = e00 * y0 + e10 * y1 + e20 * y2
+        w[j, 1] = e11 * y1 + e21 * y2
+        w[j, 2] = e22 * y2
+        if two:
+            y0 = w[j, 3] - t0
+            y1 = w[j, 4] - t1
+            y2 = w[j, 5] - t2
+            w[j, 3] = e00 * y0 + e10 * y1 + e20 * y2
+            w[j, 4] = e11 * y1 + e21 * y2
+            w[j, 5] = e22 * y2
 
 
-@njit(cache=True, fastmath={"contract", "reassoc"})
-def matvec(diag, pi, pj, off, mode, x, y, skip):
-    """y = R x for the rows s of x, y (nrhs, 3N) with skip[s] False; pair blocks with mode 0 are skipped."""
-    nrhs = x.shape[0]
-    n = diag.shape[0]
-    for s in range(nrhs):
-        if skip[s]:
-            continue
-        for k in range(n):
-            d = diag[k]
-            x0 = x[s, 3 * k]
-            x1 = x[s, 3 * k + 1]
-            x2 = x[s, 3 * k + 2]
-            y[s, 3 * k] = d[0, 0] * x0 + d[0, 1] * x1 + d[0, 2] * x2
-            y[s, 3 * k + 1] = d[1, 0] * x0 + d[1, 1] * x1 + d[1, 2] * x2
-            y[s, 3 * k + 2] = d[2, 0] * x0 + d[2, 1] * x1 + d[2, 2] * x2
-    for p in range(pi.shape[0]):
-        if mode[p] == 0:
-            continue
-        b = off[p]
-        i3 = 3 * pi[p]
-        j3 = 3 * pj[p]
-        for s in range(nrhs):
-            if skip[s]:
-                continue
-            xj0 = x[s, j3]
-            xj1 = x[s, j3 + 1]
-            xj2 = x[s, j3 + 2]
-            xi0 = x[s, i3]
-            xi1 = x[s, i3 + 1]
-            xi2 = x[s, i3 + 2]
-            y[s, i3] += b[0, 0] * xj0 + b[0, 1] * xj1 + b[0, 2] * xj2
-            y[s, i3 + 1] += b[1, 0] * xj0 + b[1, 1] * xj1 + b[1, 2] * xj2
-            y[s, i3 + 2] += b[2, 0] * xj0 + b[2, 1] * xj1 + b[2, 2] * xj2
-            y[s, j3] += b[0, 0] * xi0 + b[1, 0] * xi1 + b[2, 0] * xi2
-            y[s, j3 + 1] += b[0, 1] * xi0 + b[1, 1] * xi1 + b[2, 1] * xi2
-            y[s, j3 + 2] += b[0, 2] * xi0 + b[1, 2] * xi1 + b[2, 2] * xi2
+@njit(cache=True, fastmath=_FAST)
+def matvec(n, diag, off, rowptr, col, x, y, two):
+    """y = R x in the permuted row form, lane 0 and, if ``two``, lane 1 (one pass over the blocks)."""
+    for k in range(n):
+        x0 = x[k, 0]
+        x1 = x[k, 1]
+        x2 = x[k, 2]
+        a0 = diag[k, 0, 0] * x0 + diag[k, 0, 1] * x1 + diag[k, 0, 2] * x2
+        a1 = diag[k, 1, 0] * x0 + diag[k, 1, 1] * x1 + diag[k, 1, 2] * x2
+        a2 = diag[k, 2, 0] * x0 + diag[k, 2, 1] * x1 + diag[k, 2, 2] * x2
+        x3 = 0.0
+        x4 = 0.0
+        x5 = 0.0
+        a3 = 0.0
+        a4 = 0.0
+        a5 = 0.0
+        if two:
+            x3 = x[k, 3]
+            x4 = x[k, 4]
+            x5 = x[k, 5]
+            a3 = diag[k, 0, 0] * x3 + diag[k, 0, 1] * x4 + diag[k, 0, 2] * x5
+            a4 = diag[k, 1, 0] * x3 + diag[k, 1, 1] * x4 + diag[k, 1, 2] * x5
+            a5 = diag[k, 2, 0] * x3 + diag[k, 2, 1] * x4 + diag[k, 2, 2] * x5
+        for q in range(rowptr[k], rowptr[k + 1]):
+            c = col[q]
+            m00 = off[q, 0, 0]
+            m01 = off[q, 0, 1]
+            m02 = off[q, 0, 2]
+            m10 = off[q, 1, 0]
+            m11 = off[q, 1, 1]
+            m12 = off[q, 1, 2]
+            m20 = off[q, 2, 0]
+            m21 = off[q, 2, 1]
+            m22 = off[q, 2, 2]
+            v0 = x[c, 0]
+            v1 = x[c, 1]
+            v2 = x[c, 2]
+            a0 += m00 * v0 + m01 * v1 + m02 * v2
+            a1 += m10 * v0 + m11 * v1 + m12 * v2
+            a2 += m20 * v0 + m21 * v1 + m22 * v2
+            y[c, 0] += m00 * x0 + m10 * x1 + m20 * x2
+            y[c, 1] += m01 * x0 + m11 * x1 + m21 * x2
+            y[c, 2] += m02 * x0 + m12 * x1 + m22 * x2
+            if two:
+                v0 = x[c, 3]
+                v1 = x[c, 4]
+                v2 = x[c, 5]
+                a3 += m00 * v0 + m01 * v1 + m02 * v2
+                a4 += m10 * v0 + m11 * v1 + m12 * v2
+                a5 += m20 * v0 + m21 * v1 + m22 * v2
+                y[c, 3] += m00 * x3 + m10 * x4 + m20 * x5
+                y[c, 4] += m01 * x3 + m11 * x4 + m21 * x5
+                y[c, 5] += m02 * x3 + m12 * x4 + m22 * x5
+        # rows above k only add to columns below them: y[k] is complete up to the rows still to come
+        y[k, 0] = a0
+        y[k, 1] = a1
+        y[k, 2] = a2
+        if two:
+            y[k, 3] = a3
+            y[k, 4] = a4
+            y[k, 5] = a5
 
 
-@njit(cache=True)
-def pcg(diag, pi, pj, off, mode, perm, colptr, lrow, lval, dinv, b, x, tol, max_iter, r, z, p, ap, work):
-    """Preconditioned CG for each row of b (nrhs, 3N), warm-started from x; stops when every
-    ||b - R x|| <= tol ||b||. Returns the iterations used, or -1 if ``max_iter`` was not enough."""
-    n = diag.shape[0]
-    nrhs = b.shape[0]
-    nb = np.empty(nrhs)
-    rz = np.empty(nrhs)
-    done = np.zeros(nrhs, np.bool_)
-    matvec(diag, pi, pj, off, mode, x, ap, done)
+@njit(cache=True, fastmath=_FAST)
+def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, max_iter, r, z, p, ap):
+    """Preconditioned CG on lanes 0..nlanes-1 (1 or 2) of b (N, 6), warm-started from x; lane s stops when
+    ||b_s - R x_s|| <= tol ||b_s||. Returns the iterations used, or -1 if ``max_iter`` was not enough.
+
+    When only lane 1 is left the sweeps still carry lane 0 (unused); put the slower right-hand side in lane 0.
+    """
+    nb = np.zeros(2)
+    rz = np.zeros(2)
+    done = np.ones(2, np.bool_)
+    matvec(n, diag, off, rowptr, col, x, ap, nlanes == 2)
     alldone = True
-    for s in range(nrhs):
-        nb[s] = math.sqrt(np.sum(b[s] * b[s]))
+    for s in range(nlanes):
+        o = 3 * s
+        bb = 0.0
         rs = 0.0
-        for t in range(3 * n):
-            r[s, t] = b[s, t] - ap[s, t]
-            rs += r[s, t] * r[s, t]
+        for k in range(n):
+            for c in range(o, o + 3):
+                v = b[k, c]
+                bb += v * v
+                t = v - ap[k, c]
+                r[k, c] = t
+                rs += t * t
+        nb[s] = math.sqrt(bb)
         if nb[s] == 0.0:
-            x[s, :] = 0.0
-            done[s] = True
-        elif math.sqrt(rs) <= tol * nb[s]:
-            done[s] = True
-        else:
+            x[:, o:o + 3] = 0.0
+        elif math.sqrt(rs) > tol * nb[s]:
+            done[s] = False
             alldone = False
     if alldone:
         return 0
-    apply_inverse(n, perm, colptr, lrow, lval, dinv, r, z, work, done)
-    for s in range(nrhs):
-        rz[s] = np.sum(r[s] * z[s])
-        p[s, :] = z[s]
+    two = not done[1]
+    z[:, :] = r
+    precondition(n, colptr, lrow, lval, dinv, z, two)
+    for s in range(nlanes):
+        if done[s]:
+            continue
+        o = 3 * s
+        t = 0.0
+        for k in range(n):
+            for c in range(o, o + 3):
+                t += r[k, c] * z[k, c]
+                p[k, c] = z[k, c]
+        rz[s] = t
     for it in range(1, max_iter + 1):
-        matvec(diag, pi, pj, off, mode, p, ap, done)
+        matvec(n, diag, off, rowptr, col, p, ap, two)
         alldone = True
-        for s in range(nrhs):
+        for s in range(nlanes):
             if done[s]:
                 continue
-            pap = np.sum(p[s] * ap[s])
+            o = 3 * s
+            pap = 0.0
+            for k in range(n):
+                for c in range(o, o + 3):
+                    pap += p[k, c] * ap[k, c]
             alpha = rz[s] / pap
             rs = 0.0
-            for t in range(3 * n):
-                x[s, t] += alpha * p[s, t]
-                r[s, t] -= alpha * ap[s, t]
-                rs += r[s, t] * r[s, t]
+            for k in range(n):
+                for c in range(o, o + 3):
+                    x[k, c] += alpha * p[k, c]
+                    t = r[k, c] - alpha * ap[k, c]
+                    r[k, c] = t
+                    rs += t * t
             if math.sqrt(rs) <= tol * nb[s]:
                 done[s] = True
             else:
                 alldone = False
         if alldone:
             return it
-        apply_inverse(n, perm, colptr, lrow, lval, dinv, r, z, work, done)
-        for s in range(nrhs):
+        two = not done[1]
+        z[:, :] = r
+        precondition(n, colptr, lrow, lval, dinv, z, two)
+        for s in range(nlanes):
             if done[s]:
                 continue
-            rz_new = np.sum(r[s] * z[s])
-            beta = rz_new / rz[s]
-            rz[s] = rz_new
-            for t in range(3 * n):
-                p[s, t] = z[s, t] + beta * p[s, t]
+            o = 3 * s
+            t = 0.0
+            for k in range(n):
+                for c in range(o, o + 3):
+                    t += r[k, c] * z[k, c]
+            beta = t / rz[s]
+            rz[s] = t
+            for k in range(n):
+                for c in range(o, o + 3):
+                    p[k, c] = z[k, c] + beta * p[k, c]
     return -1
 
 
@@ -497,32 +524,52 @@ def minimum_degree_order(n: int, pi: np.ndarray, pj: np.ndarray) -> np.ndarray:
 
 
 class BlockCholesky:
-    """Ordering, symbolic pattern and numeric factor of the resistance matrix for one candidate-pair list."""
+    """Ordering, symbolic pattern, the permuted matrix (diag, off) and the numeric factor with its thinned
+    preconditioner copy, for one candidate-pair list. ``assemble`` fills (diag, off); ``factor`` factorises."""
+
+    SYMBOLIC = ("perm", "iperm", "rowptr", "col", "slot", "trans", "parent", "colptr")
+    NUMERIC = ("diag", "off", "lrow", "lval", "dinv", "pcolptr", "prow", "pval")
 
     def __init__(self, n: int, pi: np.ndarray, pj: np.ndarray, perm: np.ndarray | None = None) -> None:
         self.n = n
         self.perm = minimum_degree_order(n, pi, pj) if perm is None else np.asarray(perm, np.int64)
-        (self.arow_ptr, self.arow_col, self.arow_pair, self.arow_trans, self.parent,
+        (self.iperm, self.rowptr, self.col, self.slot, self.trans, self.parent,
          self.colptr) = symbolic(n, pi, pj, self.perm)
+        self._allocate(pi.shape[0])
+
+    def _allocate(self, m: int) -> None:
         nnz = int(self.colptr[-1])
+        self.diag = np.zeros((self.n, 3, 3))
+        self.off = np.zeros((m, 3, 3))
         self.lrow = np.zeros(nnz, np.int64)
         self.lval = np.zeros((nnz, 3, 3))
-        self.dinv = np.zeros((n, 3, 3))
-        self.pcolptr = np.zeros(n + 1, np.int64)
+        self.dinv = np.zeros((self.n, 3, 3))
+        self.pcolptr = np.zeros(self.n + 1, np.int64)
         self.prow = np.zeros(nnz, np.int64)
         self.pval = np.zeros((nnz, 3, 3))
+
+    def fresh(self) -> BlockCholesky:
+        """A copy sharing the ordering and pattern, with its own zeroed numeric arrays."""
+        c = BlockCholesky.__new__(BlockCholesky)
+        c.n = self.n
+        for k in self.SYMBOLIC:
+            setattr(c, k, getattr(self, k))
+        c._allocate(self.off.shape[0])
+        return c
 
     @property
     def nnz_blocks(self) -> int:
         """Off-diagonal 3x3 blocks of L."""
         return int(self.colptr[-1])
 
-    def factor(self, diag: np.ndarray, off: np.ndarray, drop_tol: float = 0.0) -> bool:
-        """Numeric factorisation of the matrix (diag, off) and its thinned preconditioner copy; False if the
+    def factor(self, drop_tol: float = 0.0) -> bool:
+        """Numeric factorisation of the assembled (diag, off) and its thinned preconditioner copy; False if the
         matrix is not positive definite."""
-        ok = bool(factorize(self.n, self.perm, diag, off, self.arow_ptr, self.arow_col, self.arow_pair,
-                            self.arow_trans, self.parent, self.colptr, self.lrow, self.lval, self.dinv))
-        if ok:
-            drop_small(self.n, self.colptr, self.lrow, self.lval, self.dinv, drop_tol, self.pcolptr, self.prow,
-                       self.pval)
-        return ok
+        return bool(factorize(self.n, self.diag, self.off, self.rowptr, self.col, self.parent, self.colptr,
+                              self.lrow, self.lval, self.dinv, drop_tol, self.pcolptr, self.prow, self.pval))
+
+    def solve(self, b: np.ndarray, x: np.ndarray, nlanes: int, tol: float, max_iter: int) -> int:
+        """PCG (preconditioned by the thinned factor) on the permuted (N, 6) lanes of b, warm-started from x."""
+        ws = [np.zeros_like(b) for _ in range(4)]
+        return int(pcg(self.n, self.diag, self.off, self.rowptr, self.col, self.pcolptr, self.prow, self.pval,
+                       self.dinv, nlanes, b, x, tol, max_iter, *ws))

@@ -25,13 +25,21 @@ def sim_of(cfg, **kw):
     return Simulation(cfg, Params.preset("lfdem", **kw))
 
 
-def matrix(sim):
-    from reference_sim.resistance import assemble
+def blocks(sim):
+    """R in the natural order: diagonal blocks (N,3,3) and R[pi[p], pj[p]] (M,3,3)."""
+    from reference_sim.resistance import assemble, natural_order
 
-    n = sim.n
+    n, m = sim.n, sim.pi.size
     diag = np.zeros((n, 3, 3))
-    off = np.zeros((sim.pi.size, 3, 3))
-    assemble(sim.radii, 1.0, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, diag, off)
+    off = np.zeros((m, 3, 3))
+    assemble(sim.radii, sim.params.sd_coeff, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, *natural_order(n, m), diag,
+             off)
+    return diag, off
+
+
+def matrix(sim):
+    n = sim.n
+    diag, off = blocks(sim)
     big = np.zeros((3 * n, 3 * n))
     for k in range(n):
         big[3 * k:3 * k + 3, 3 * k:3 * k + 3] = diag[k]
@@ -87,17 +95,30 @@ def test_two_sphere_relative_approach_speed():
 
 
 def _residual_after_step(sim):
+    """Relative residuals ||R q - F|| / ||F|| of one step's solve, R and F assembled independently here at the
+    configuration the step starts from."""
     from reference_sim import integrator as itg
-    from reference_sim.solver import matvec
+    from reference_sim.forces import loads
 
-    mode = sim.mode.copy()  # the step's pair update changes mode; the solve used this one
+    n = sim.n
+    diag, off = blocks(sim)
+    fl = np.zeros((4, 3 * n))
+    loads(sim.radii, sim.pos, sim.ly, sim.pi, sim.pj, sim.nvec, sim.rr, sim.kimg, sim.pc, sim.mode, sim.frep,
+          sim.fspring, fl)
+    pi, pj = sim.pi.copy(), sim.pj.copy()
     sim._advance(10.0, max_steps=1)
-    r, z, p, ap, work, b2, fl = sim._workspace()
-    q = np.stack([sim.qp, sim.qi]) if sim.params.control == "stress" else sim.qp[None, :].copy()
-    b = b2[: q.shape[0]]
-    rq = np.zeros_like(q)
-    matvec(sim.diag, sim.pi, sim.pj, sim.off, mode, q, rq, np.zeros(q.shape[0], np.bool_))
-    return np.linalg.norm(rq - b, axis=1) / np.linalg.norm(b, axis=1), int(sim.iv[itg.I_LASTIT])
+    if sim.params.control == "stress":
+        q, b = [sim.qp, sim.qi], [fl[0] + fl[1], fl[2] + fl[3]]
+    else:
+        q, b = [sim.qp], [sim.params.target * (fl[0] + fl[1]) + fl[2] + fl[3]]
+    res = []
+    for qs, bs in zip(q, b, strict=True):
+        x = qs.reshape(n, 3)
+        y = np.einsum("kab,kb->ka", diag, x)
+        np.add.at(y, pi, np.einsum("pab,pb->pa", off, x[pj]))
+        np.add.at(y, pj, np.einsum("pba,pb->pa", off, x[pi]))
+        res.append(np.linalg.norm(y.ravel() - bs) / np.linalg.norm(bs))
+    return np.array(res), int(sim.iv[itg.I_LASTIT])
 
 
 @pytest.mark.parametrize("control,target", [("rate", 1.0), ("stress", 10.0)])

@@ -32,9 +32,9 @@ def test_gap_to_zero_stays_spd_and_finite(gap):
     ch = BlockCholesky(sim.n, sim.pi, sim.pj)
     from reference_sim.resistance import assemble
 
-    assemble(sim.radii, 1.0, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, sim.diag, sim.off)
-    assert ch.factor(sim.diag, sim.off)
-    assert np.isfinite(sim.diag).all() and np.isfinite(sim.off).all()
+    assemble(sim.radii, 1.0, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, ch.iperm, ch.slot, ch.trans, ch.diag, ch.off)
+    assert ch.factor()
+    assert np.isfinite(ch.diag).all() and np.isfinite(ch.off).all() and np.isfinite(ch.dinv).all()
     ev = sim.evaluate()
     assert np.isfinite(ev["stress"]).all() and np.isfinite(ev["velocities"]).all()
     snaps = list(sim.run(strain=0.01, output_strain=0.01))

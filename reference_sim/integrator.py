@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_STATIC, loads, relative_surface_velocity, update_pairs
 from .resistance import assemble
 from .solver import factorize, pcg
-from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
+from .stress import xy_stress
 
 # float parameters (prm)
 (P_LX, P_LY, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
@@ -106,16 +105,9 @@ def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring
                 qp[o + c] = xw[k, c]
     if stress_control:
         s6 = 6.0 * math.pi / prm[P_AREA]
-        sp_ = np.zeros(3)
-        gu_stress(pi, pj, nvec, pc, mode, qp, sp_)
-        me_stress(pi, nvec, pc, mode, 1.0, sp_)
-        contact_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, fspring, False, qp, 1.0, sp_)
-        si = np.zeros(3)
-        gu_stress(pi, pj, nvec, pc, mode, qi, si)
-        repulsion_stress(pi, nvec, rr, mode, frep, si)
-        contact_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, fspring, True, qi, 0.0, si)
-        sig_p = s6 * sp_[1] + 1.0  # the solvent adds exactly gamma to the printed xy stress
-        sig_i = s6 * si[1]
+        s_p, s_i = xy_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, qp, qi)
+        sig_p = s6 * s_p + 1.0  # the solvent adds exactly gamma to the printed xy stress
+        sig_i = s6 * s_i
         sv[V_SIGMA_P] = sig_p
         sv[V_SIGMA_I] = sig_i
         sv[V_GAMMA] = (prm[P_TARGET] - sig_i) / sig_p

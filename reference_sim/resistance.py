@@ -125,20 +125,6 @@ def step_coefficients(sc, h, mode, delta, dash_normal, out):
         out[C_YMS] = (sc[S_YM11] + 2.0 * sc[S_YM12] + sc[S_YM22]) * cy
 
 
-@njit(cache=True, inline="always")
-def _block(x, y, yb_col, yb_row, yc, nx, ny, out):
-    """3x3 block [[A, yb_col*(ny, -nx)^T], [yb_row*(ny, -nx), yc]] with A = x nn + y (I - nn)."""
-    out[0, 0] = x * nx * nx + y * ny * ny
-    out[0, 1] = (x - y) * nx * ny
-    out[1, 0] = out[0, 1]
-    out[1, 1] = x * ny * ny + y * nx * nx
-    out[0, 2] = yb_col * ny
-    out[1, 2] = -yb_col * nx
-    out[2, 0] = yb_row * ny
-    out[2, 1] = -yb_row * nx
-    out[2, 2] = yc
-
-
 @njit(cache=True)
 def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, off):
     """Resistance matrix R as diagonal blocks ``diag`` (N,3,3) and pair blocks ``off`` (M,3,3).
@@ -148,6 +134,10 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, o
     Particle k's diagonal block goes to diag[didx[k]], pair p's block R[i, j] to off[slot[p]], transposed if
     trans[p]: the solver's permuted row form (BlockCholesky.iperm, slot, trans), or the natural order with
     didx = slot = arange and trans all False.
+
+    With A = XA nn + YA (I - nn) (in-plane, 2x2), the blocks are
+    R_ii = [[A, YB11 (ny, -nx)^T], [YB11 (ny, -nx), YC11]], R_jj = [[A, -YB21 (ny, -nx)^T], [-YB21 (ny, -nx), YC22]]
+    and R_ij = [[-A, YB21 (ny, -nx)^T], [-YB11 (ny, -nx), YC12]] (XA12 = -XA, YA12 = -YA, YB12 = -YB11).
     """
     n = radii.shape[0]
     for k in range(n):
@@ -159,7 +149,6 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, o
         diag[kk, 0, 0] = sd_coeff * a
         diag[kk, 1, 1] = sd_coeff * a
         diag[kk, 2, 2] = sd_coeff * (4.0 / 3.0) * a * a * a
-    tmp = np.empty((3, 3))
     for p in range(pi.shape[0]):
         q = slot[p]
         if mode[p] == MODE_NONE:
@@ -173,26 +162,46 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, o
         ya = pc[p, C_YA]
         yb11 = pc[p, C_YB11]
         yb21 = pc[p, C_YB21]
+        a00 = xa * nx * nx + ya * ny * ny
+        a01 = (xa - ya) * nx * ny
+        a11 = xa * ny * ny + ya * nx * nx
         i = didx[pi[p]]
         j = didx[pj[p]]
-        _block(xa, ya, yb11, yb11, pc[p, C_YC11], nx, ny, tmp)
-        for r in range(3):
-            for c in range(3):
-                diag[i, r, c] += tmp[r, c]
-        _block(xa, ya, -yb21, -yb21, pc[p, C_YC22], nx, ny, tmp)
-        for r in range(3):
-            for c in range(3):
-                diag[j, r, c] += tmp[r, c]
-        # R[i, j]: XA12 = -XA, YA12 = -YA; third column YB_21, third row YB_12 = -YB_11
-        _block(-xa, -ya, yb21, -yb11, pc[p, C_YC12], nx, ny, tmp)
+        diag[i, 0, 0] += a00
+        diag[i, 0, 1] += a01
+        diag[i, 1, 0] += a01
+        diag[i, 1, 1] += a11
+        diag[i, 0, 2] += yb11 * ny
+        diag[i, 1, 2] -= yb11 * nx
+        diag[i, 2, 0] += yb11 * ny
+        diag[i, 2, 1] -= yb11 * nx
+        diag[i, 2, 2] += pc[p, C_YC11]
+        diag[j, 0, 0] += a00
+        diag[j, 0, 1] += a01
+        diag[j, 1, 0] += a01
+        diag[j, 1, 1] += a11
+        diag[j, 0, 2] -= yb21 * ny
+        diag[j, 1, 2] += yb21 * nx
+        diag[j, 2, 0] -= yb21 * ny
+        diag[j, 2, 1] += yb21 * nx
+        diag[j, 2, 2] += pc[p, C_YC22]
+        # R[i, j] or, in the upper triangle of the target order, its transpose
+        b02 = yb21 * ny
+        b12 = -yb21 * nx
+        b20 = -yb11 * ny
+        b21 = yb11 * nx
         if trans[p]:
-            for r in range(3):
-                for c in range(3):
-                    off[q, r, c] = tmp[c, r]
-        else:
-            for r in range(3):
-                for c in range(3):
-                    off[q, r, c] = tmp[r, c]
+            b02, b20 = b20, b02
+            b12, b21 = b21, b12
+        off[q, 0, 0] = -a00
+        off[q, 0, 1] = -a01
+        off[q, 1, 0] = -a01
+        off[q, 1, 1] = -a11
+        off[q, 0, 2] = b02
+        off[q, 1, 2] = b12
+        off[q, 2, 0] = b20
+        off[q, 2, 1] = b21
+        off[q, 2, 2] = pc[p, C_YC12]
 
 
 def natural_order(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

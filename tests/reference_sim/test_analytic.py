@@ -196,3 +196,26 @@ def test_box_image_shift_of_the_offset_is_invisible():
     a = sim_of(Configuration(base.positions, base.radii, base.lx, base.ly, 2.5)).evaluate()
     b = sim_of(Configuration(base.positions, base.radii, base.lx, base.ly, 2.5 + 3 * base.lx)).evaluate()
     assert np.allclose(a["stress"], b["stress"], rtol=1e-12)
+
+
+def test_step_xy_stress_matches_the_group_sums():
+    """The one-pass xy sums that fix the rate under stress control equal the group functions' xy parts."""
+    from reference_sim import random_configuration
+    from reference_sim.stress import contact_stress, gu_stress, me_stress, repulsion_stress, xy_stress
+
+    sim = sim_of(random_configuration(150, 0.79, seed=2), control="stress", target=20.0)
+    sim.advance_to(0.05)
+    assert sim._contact_counts()["total"] > 5
+    a = (sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode)
+    c = (sim.pos, sim.ly, sim.pi, sim.pj, sim.nvec, sim.rr, sim.kimg, sim.pc, sim.mode, sim.fspring)
+    sp, si = np.zeros(3), np.zeros(3)
+    gu_stress(*a, sim.qp, sp)
+    me_stress(sim.pi, sim.nvec, sim.pc, sim.mode, 1.0, sp)
+    contact_stress(*c, False, sim.qp, 1.0, sp)
+    gu_stress(*a, sim.qi, si)
+    repulsion_stress(sim.pi, sim.nvec, sim.rr, sim.mode, sim.frep, si)
+    contact_stress(*c, True, sim.qi, 0.0, si)
+    s_p, s_i = xy_stress(sim.pos, sim.ly, sim.pi, sim.pj, sim.nvec, sim.rr, sim.kimg, sim.pc, sim.mode, sim.frep,
+                         sim.fspring, sim.qp, sim.qi)
+    assert s_p == pytest.approx(sp[1], rel=1e-12)
+    assert s_i == pytest.approx(si[1], rel=1e-12)

@@ -416,6 +416,19 @@ def matvec(n, diag, off, rowptr, col, x, y, two):
             y[k, 5] = a5
 
 
+@njit(cache=True, inline="always")
+def _dot(a, b, n, o):
+    """Lane dot product sum_k sum_c a[k, o + c] b[k, o + c], three independent partial sums."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    for k in range(n):
+        s0 += a[k, o] * b[k, o]
+        s1 += a[k, o + 1] * b[k, o + 1]
+        s2 += a[k, o + 2] * b[k, o + 2]
+    return s0 + s1 + s2
+
+
 @njit(cache=True, fastmath=_FAST)
 def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, max_iter, r, z, p, ap):
     """Preconditioned CG on lanes 0..nlanes-1 (1 or 2) of b (N, 6), warm-started from x; lane s stops when
@@ -430,19 +443,13 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, 
     alldone = True
     for s in range(nlanes):
         o = 3 * s
-        bb = 0.0
-        rs = 0.0
         for k in range(n):
             for c in range(o, o + 3):
-                v = b[k, c]
-                bb += v * v
-                t = v - ap[k, c]
-                r[k, c] = t
-                rs += t * t
-        nb[s] = math.sqrt(bb)
+                r[k, c] = b[k, c] - ap[k, c]
+        nb[s] = math.sqrt(_dot(b, b, n, o))
         if nb[s] == 0.0:
             x[:, o:o + 3] = 0.0
-        elif math.sqrt(rs) > tol * nb[s]:
+        elif math.sqrt(_dot(r, r, n, o)) > tol * nb[s]:
             done[s] = False
             alldone = False
     if alldone:
@@ -451,15 +458,12 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, 
     z[:, :] = r
     precondition(n, colptr, lrow, lval, dinv, z, two)
     for s in range(nlanes):
-        if done[s]:
-            continue
-        o = 3 * s
-        t = 0.0
-        for k in range(n):
-            for c in range(o, o + 3):
-                t += r[k, c] * z[k, c]
-                p[k, c] = z[k, c]
-        rz[s] = t
+        if not done[s]:
+            o = 3 * s
+            rz[s] = _dot(r, z, n, o)
+            for k in range(n):
+                for c in range(o, o + 3):
+                    p[k, c] = z[k, c]
     for it in range(1, max_iter + 1):
         matvec(n, diag, off, rowptr, col, p, ap, two)
         alldone = True
@@ -467,19 +471,12 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, 
             if done[s]:
                 continue
             o = 3 * s
-            pap = 0.0
-            for k in range(n):
-                for c in range(o, o + 3):
-                    pap += p[k, c] * ap[k, c]
-            alpha = rz[s] / pap
-            rs = 0.0
+            alpha = rz[s] / _dot(p, ap, n, o)
             for k in range(n):
                 for c in range(o, o + 3):
                     x[k, c] += alpha * p[k, c]
-                    t = r[k, c] - alpha * ap[k, c]
-                    r[k, c] = t
-                    rs += t * t
-            if math.sqrt(rs) <= tol * nb[s]:
+                    r[k, c] -= alpha * ap[k, c]
+            if math.sqrt(_dot(r, r, n, o)) <= tol * nb[s]:
                 done[s] = True
             else:
                 alldone = False
@@ -492,10 +489,7 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, 
             if done[s]:
                 continue
             o = 3 * s
-            t = 0.0
-            for k in range(n):
-                for c in range(o, o + 3):
-                    t += r[k, c] * z[k, c]
+            t = _dot(r, z, n, o)
             beta = t / rz[s]
             rz[s] = t
             for k in range(n):

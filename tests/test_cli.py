@@ -172,3 +172,12 @@ def test_main_entry_point_runs(monkeypatch, capsys):
     with pytest.raises(SystemExit) as exc:
         main()
     assert exc.value.code == 0 and "cfntool" in capsys.readouterr().out
+
+
+def test_summary_is_strict_json(traj_path, tmp_path):
+    """Undefined means (NaN) are written as null: any JSON parser reads summary.json."""
+    out = tmp_path / "strict"
+    assert run("analyze", traj_path, "--metric", "edges", "--layer", "all", "--out", out, "--quiet").exit_code == 0
+    text = (out / "summary.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))

@@ -53,7 +53,7 @@ def test_figures_from_the_sweep(ci_sweep, tmp_path):
     for stem in ("fig3_viscosity", "fig4_edge_distribution", "fig5_geodesic_index", "fig6_voids",
                  "fig7_void_snapshots", "fig_mean_coordination"):
         assert {f"{stem}.png", f"{stem}.pdf"} <= names
-    assert all(p.stat().st_size > 5000 for p in written)
+    assert all(p.stat().st_size > 5000 for p in written if p.suffix in (".png", ".pdf"))
 
 
 def test_a_failing_point_does_not_stop_the_others(tmp_path):

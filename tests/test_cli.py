@@ -174,10 +174,20 @@ def test_main_entry_point_runs(monkeypatch, capsys):
     assert exc.value.code == 0 and "cfntool" in capsys.readouterr().out
 
 
-def test_summary_is_strict_json(traj_path, tmp_path):
-    """Undefined means (NaN) are written as null: any JSON parser reads summary.json."""
+def test_summary_is_strict_json(tmp_path):
+    """Undefined means (NaN: no frictional contact in any frame, so no sliding fraction) are
+    written as null: any JSON parser reads summary.json."""
+    import dataclasses
+
+    from cfntool.contacts import contacts_from_geometry
+
+    frames = [dataclasses.replace(f, contacts=contacts_from_geometry(f, 0.03))
+              for f in sheared_trajectory(n=60, phi=0.78, frames=3)]
+    path = tmp_path / "frictionless.h5md"
+    write_h5md(frames, path)
     out = tmp_path / "strict"
-    assert run("analyze", traj_path, "--metric", "edges", "--layer", "all", "--out", out, "--quiet").exit_code == 0
+    assert run("analyze", path, "--metric", "edges", "--layer", "all", "--out", out, "--quiet").exit_code == 0
     text = (out / "summary.json").read_text()
     assert "NaN" not in text and "Infinity" not in text
-    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+    summary = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+    assert summary["metrics"]["edges"]["all"]["sliding_fraction"]["mean"] is None

@@ -38,7 +38,7 @@ ST_OUTPUT, ST_REBUILD, ST_CHUNK, ST_JAMMED, ST_STALLED, ST_NONFINITE, ST_OVERLAP
 
 @njit(cache=True)
 def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl, qp, qi, qi2,
-                     perm, iperm, rowptr, col, slot, trans, parent, colptr, diag, off, lrow, lval, dinv,
+                     perm, iperm, rowptr, col, slot, trans, parent, colptr, t0, diag, off, lrow, lval, dinv,
                      pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv):
     """Assemble and solve at the current configuration; sets sv[V_GAMMA] and the non-affine velocities.
 
@@ -71,7 +71,7 @@ def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring
     nlanes = 2 if stress_control else 1
     for attempt in range(2):
         if iv[I_REFACTOR] != 0:
-            if not factorize(n, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, prm[P_DROP], pcolptr,
+            if not factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, prm[P_DROP], pcolptr,
                              prow, pval):
                 return ST_NOTSPD
             iv[I_REFACTOR] = 0
@@ -119,7 +119,7 @@ def solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring
 @njit(cache=True)
 def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc, mode, frep, fspring, disp,
               fl, qp, qi, qi2, vel, omega,
-              perm, iperm, rowptr, col, slot, trans, parent, colptr, diag, off, lrow, lval, dinv,
+              perm, iperm, rowptr, col, slot, trans, parent, colptr, t0, diag, off, lrow, lval, dinv,
               pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv, strain_stop, max_steps):
     """Advance until the strain reaches ``strain_stop`` (ST_OUTPUT) or another status; at most ``max_steps``."""
     n = radii.shape[0]
@@ -131,8 +131,8 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
         if sv[V_STRAIN] >= strain_stop:
             return ST_OUTPUT
         st = solve_velocities(pos, radii, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl, qp, qi, qi2,
-                              perm, iperm, rowptr, col, slot, trans, parent, colptr, diag, off, lrow, lval, dinv,
-                              pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
+                              perm, iperm, rowptr, col, slot, trans, parent, colptr, t0, diag, off, lrow, lval,
+                              dinv, pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
         if st != ST_OUTPUT:
             return st
         g = sv[V_GAMMA]

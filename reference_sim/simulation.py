@@ -29,7 +29,7 @@ from .solver import BlockCholesky
 from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
 
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
-_CHECKPOINT_VERSION = 3
+_CHECKPOINT_VERSION = 4
 _REORDER_FILL = 1.25  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
 
 
@@ -251,8 +251,9 @@ class Simulation:
         return itg.run_steps(self.pos, self.angle, self.radii, self.pi, self.pj, self.sc, self.nvec, self.rr,
                              self.hh, self.kimg, self.state, self.xi, self.wrel, self.pc, self.mode, self.frep,
                              self.fspring, self.disp, fl, self.qp, self.qi, self.qi2, self.vel, self.omega,
-                             c.perm, c.iperm, c.rowptr, c.col, c.slot, c.trans, c.parent, c.colptr, c.diag, c.off,
-                             c.lrow, c.lval, c.dinv, c.pcolptr, c.prow, c.pval, r, z, p, ap, xw, bw, prm, iprm,
+                             c.perm, c.iperm, c.rowptr, c.col, c.slot, c.trans, c.parent, c.colptr, c.t0, c.diag,
+                             c.off, c.lrow, c.lval, c.dinv, c.pcolptr, c.prow, c.pval, r, z, p, ap, xw, bw, prm,
+                             iprm,
                              self.sv, self.iv, float(strain_stop), int(max_steps))
 
     def _raise(self, status: int) -> None:
@@ -459,13 +460,12 @@ class Simulation:
     # ---------------------------------------------------------------------------------------------- checkpoints
     _ARRAYS = ("radii", "pos", "angle", "vel", "omega", "disp", "qp", "qi", "qi2", "sv", "iv", "pi", "pj", "sc",
                "nvec", "rr", "hh", "kimg", "state", "xi", "wrel", "pc", "mode", "frep", "fspring")
-    _CHOL = BlockCholesky.SYMBOLIC + BlockCholesky.NUMERIC
 
     def save_checkpoint(self, path: str | os.PathLike[str]) -> None:
         """Everything needed to resume bit-for-bit, as one .npz written atomically (temp file + os.replace)."""
         path = Path(path)
         data = {k: getattr(self, k) for k in self._ARRAYS}
-        data.update({f"chol_{k}": getattr(self.chol, k) for k in self._CHOL})
+        data.update({f"chol_{k}": v for k, v in self.chol.state().items()})
         meta = {"version": _CHECKPOINT_VERSION, "params": dataclasses.asdict(self.params), "lx": self.lx,
                 "ly": self.ly, "kn": self.kn, "kt": self.kt, "n_at_order": self._n_at_order,
                 "steps_at_snapshot": self._steps_at_snapshot}
@@ -493,11 +493,8 @@ class Simulation:
             sim.params = Params(**meta["params"])
             for k in cls._ARRAYS:
                 setattr(sim, k, f[k].copy())
-            chol = BlockCholesky.__new__(BlockCholesky)
-            chol.n = int(sim.radii.shape[0])
-            for k in cls._CHOL:
-                setattr(chol, k, f[f"chol_{k}"].copy())
-        sim.chol = chol
+            sim.chol = BlockCholesky.from_state(int(sim.radii.shape[0]),
+                                                {k[5:]: f[k] for k in f.files if k.startswith("chol_")})
         sim.lx, sim.ly = float(meta["lx"]), float(meta["ly"])
         sim.kn, sim.kt = float(meta["kn"]), float(meta["kt"])
         sim._n_at_order = int(meta["n_at_order"])

@@ -7,6 +7,11 @@ blocks ``diag`` (N,3,3) and, per candidate pair, one strictly lower block in a r
 transposition. Vectors are (N, 6): permuted particle k holds lane 0 in columns 0-2 and lane 1 in columns
 3-5, and each matrix or factor block is loaded once for both lanes.
 
+The root supernode of the elimination tree (the last separator, about 80 particles at N = 500) is factorised
+as one dense block: the sparse factorisation leaves its Schur complement in a dense matrix, a dense Cholesky
+with vectorised inner loops finishes it, and its blocks join the sparse factor. The sparse code is at its
+scalar limit there (3x3 block products in registers, no SIMD), with about half of the work at N = 500.
+
 A factorisation of an older matrix remains an excellent preconditioner for a few time steps, so the
 simulation refactorises only when CG needs more than a few iterations.
 """
@@ -18,18 +23,23 @@ import math
 import numpy as np
 from numba import njit
 
-# FMA contraction and reassociation change results at round-off only, far below the CG tolerance. No
-# finite-math flags: the positive-definiteness tests rely on comparisons with NaN.
+# FMA contraction changes results at round-off only, far below the CG tolerance. The sparse kernels do not
+# allow reassociation (LLVM would vectorise their short indirect reductions with slow gathers); the dense
+# Cholesky does (contiguous reductions). No finite-math flags: the positive-definiteness tests rely on
+# comparisons with NaN.
 _FAST = {"contract"}
+_DENSE = {"contract", "reassoc"}
+MAX_ROOT = 200  # particles in the dense root block at most (its workspace is (3 MAX_ROOT)^2 doubles)
 
 
 @njit(cache=True)
 def symbolic(n, pi, pj, perm):
     """Row-form pattern of the permuted lower triangle, elimination tree and column counts of L.
 
-    Returns (iperm, rowptr, col, slot, trans, parent, colptr). Row k of the permuted matrix holds the blocks in
-    slots rowptr[k]:rowptr[k+1] with columns col (< k, ascending). Pair p lands in slot[p], as R[j, i] =
-    R[i, j]^T if trans[p].
+    Returns (iperm, rowptr, col, slot, trans, parent, colptr, t0). Row k of the permuted matrix holds the blocks
+    in slots rowptr[k]:rowptr[k+1] with columns col (< k, ascending). Pair p lands in slot[p], as R[j, i] =
+    R[i, j]^T if trans[p]. Nodes t0..n-1 form the root supernode (a chain whose columns of L are dense, at most
+    MAX_ROOT nodes), factorised as one dense block.
     """
     iperm = np.empty(n, np.int64)
     for k in range(n):
@@ -77,10 +87,99 @@ def symbolic(n, pi, pj, perm):
                 colcount[i] += 1
                 mark[i] = k
                 i = parent[i]
+    # root supernode: j - 1 joins while parent[j - 1] = j and column j - 1 is column j plus row j
+    t0 = n - 1 if n > 0 else 0
+    while t0 > 0 and n - t0 < MAX_ROOT and parent[t0 - 1] == t0 and colcount[t0 - 1] == colcount[t0] + 1:
+        t0 -= 1
     colptr = np.zeros(n + 1, np.int64)
     for k in range(n):
         colptr[k + 1] = colptr[k] + colcount[k]
-    return iperm, rowptr, col, slot, trans, parent, colptr
+    return iperm, rowptr, col, slot, trans, parent, colptr, t0
+
+
+@njit(cache=True, fastmath=_DENSE)
+def dense_cholesky(a, m):
+    """In-place lower Cholesky of the leading m x m block of ``a`` (row-major, lower part read and written).
+
+    Crout order: entry (i, j) is a dot product of rows i and j (contiguous, vectorised). Two columns (j, j+1)
+    and four rows at a time share the loads of the dot products; column j + 1 gets its k = j term once column
+    j is final. False if not positive definite.
+    """
+    j = 0
+    while j < m:
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        if not s > 0.0:
+            return False
+        d0 = math.sqrt(s)
+        a[j, j] = d0
+        inv0 = 1.0 / d0
+        if j + 1 == m:
+            return True
+        s = a[j + 1, j]
+        for k in range(j):
+            s -= a[j + 1, k] * a[j, k]
+        l10 = s * inv0
+        a[j + 1, j] = l10
+        s = a[j + 1, j + 1]
+        for k in range(j + 1):
+            s -= a[j + 1, k] * a[j + 1, k]
+        if not s > 0.0:
+            return False
+        d1 = math.sqrt(s)
+        a[j + 1, j + 1] = d1
+        inv1 = 1.0 / d1
+        i = j + 2
+        while i + 3 < m:
+            s00 = a[i, j]
+            s10 = a[i + 1, j]
+            s20 = a[i + 2, j]
+            s30 = a[i + 3, j]
+            s01 = a[i, j + 1]
+            s11 = a[i + 1, j + 1]
+            s21 = a[i + 2, j + 1]
+            s31 = a[i + 3, j + 1]
+            for k in range(j):
+                v0 = a[j, k]
+                v1 = a[j + 1, k]
+                x0 = a[i, k]
+                x1 = a[i + 1, k]
+                x2 = a[i + 2, k]
+                x3 = a[i + 3, k]
+                s00 -= x0 * v0
+                s10 -= x1 * v0
+                s20 -= x2 * v0
+                s30 -= x3 * v0
+                s01 -= x0 * v1
+                s11 -= x1 * v1
+                s21 -= x2 * v1
+                s31 -= x3 * v1
+            s00 *= inv0
+            s10 *= inv0
+            s20 *= inv0
+            s30 *= inv0
+            a[i, j] = s00
+            a[i + 1, j] = s10
+            a[i + 2, j] = s20
+            a[i + 3, j] = s30
+            a[i, j + 1] = (s01 - s00 * l10) * inv1
+            a[i + 1, j + 1] = (s11 - s10 * l10) * inv1
+            a[i + 2, j + 1] = (s21 - s20 * l10) * inv1
+            a[i + 3, j + 1] = (s31 - s30 * l10) * inv1
+            i += 4
+        while i < m:
+            s0 = a[i, j]
+            s1 = a[i, j + 1]
+            for k in range(j):
+                s0 -= a[i, k] * a[j, k]
+                s1 -= a[i, k] * a[j + 1, k]
+            s0 *= inv0
+            a[i, j] = s0
+            a[i, j + 1] = (s1 - s0 * l10) * inv1
+            i += 1
+        j += 2
+    return True
 
 
 @njit(cache=True, inline="always")
@@ -118,11 +217,31 @@ def _chol3_inv(d00, d10, d11, d20, d21, d22, out):
     return True
 
 
+@njit(cache=True, inline="always")
+def _keep(dinv, k, lval, q, tau2):
+    """|L_kk^{-1} L_kj|_F^2 >= tau^2 for block q of row k (dinv lower triangular)."""
+    g00 = dinv[k, 0, 0]
+    g10 = dinv[k, 1, 0]
+    g11 = dinv[k, 1, 1]
+    g20 = dinv[k, 2, 0]
+    g21 = dinv[k, 2, 1]
+    g22 = dinv[k, 2, 2]
+    s = 0.0
+    for c in range(3):
+        v0 = g00 * lval[q, 0, c]
+        v1 = g10 * lval[q, 0, c] + g11 * lval[q, 1, c]
+        v2 = g20 * lval[q, 0, c] + g21 * lval[q, 1, c] + g22 * lval[q, 2, c]
+        s += v0 * v0 + v1 * v1 + v2 * v2
+    return s >= tau2
+
+
 @njit(cache=True, fastmath=_FAST)
-def factorize(n, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval):
-    """Up-looking block Cholesky of the permuted matrix, P R P^T = L L^T: off-diagonal L blocks by columns in
-    (lrow, lval), dinv = L_kk^{-1}. Then the preconditioner copy (pcolptr, prow, pval) without the blocks whose
-    effect |L_kk^{-1} L_kj|_F is below ``tau``. Returns False if the matrix is not positive definite.
+def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval):
+    """Block Cholesky of the permuted matrix, P R P^T = L L^T: off-diagonal L blocks by columns in (lrow, lval),
+    dinv = L_kk^{-1}. Up-looking over the columns j < t0; the rows k >= t0 leave the Schur complement of the
+    root supernode, which dense_cholesky factorises. Then the preconditioner copy (pcolptr, prow, pval)
+    without the blocks whose effect |L_kk^{-1} L_kj|_F is below ``tau``. Returns False if the matrix is not
+    positive definite.
 
     Measured on N = 500 (phi 0.76): tau = 1e-3 keeps about 60 % of the blocks and leaves the PCG residual
     history unchanged to plotting accuracy.
@@ -134,6 +253,8 @@ def factorize(n, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, 
     path = np.empty(n, np.int64)
     keep = np.empty(colptr[n], np.bool_)
     tau2 = tau * tau
+    nd = 3 * (n - t0)
+    dense = np.empty((nd, nd))
     for k in range(n):
         # scatter row k of A and find its pattern (ereach) in topological order
         top = n
@@ -161,6 +282,8 @@ def factorize(n, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, 
         d22 = diag[k, 2, 2]
         for t in range(top, n):
             j = stack[t]
+            if j >= t0:
+                continue  # root columns: eliminated by dense_cholesky
             # L_kj = X_j L_jj^{-T} (dinv_j lower triangular)
             e00 = dinv[j, 0, 0]
             e10 = dinv[j, 1, 0]
@@ -219,30 +342,69 @@ def factorize(n, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, 
             lval[q, 2, 1] = l21
             lval[q, 2, 2] = l22
             nxt[j] += 1
-        if not _chol3_inv(d00, d10, d11, d20, d21, d22, dinv[k]):
-            return False
-        # thinning: keep the blocks of row k with |L_kk^{-1} L_kj|_F >= tau
-        g00 = dinv[k, 0, 0]
-        g10 = dinv[k, 1, 0]
-        g11 = dinv[k, 1, 1]
-        g20 = dinv[k, 2, 0]
-        g21 = dinv[k, 2, 1]
-        g22 = dinv[k, 2, 2]
-        for t in range(top, n):
-            q = nxt[stack[t]] - 1
-            s = 0.0
-            for c in range(3):
-                v0 = g00 * lval[q, 0, c]
-                v1 = g10 * lval[q, 0, c] + g11 * lval[q, 1, c]
-                v2 = g20 * lval[q, 0, c] + g21 * lval[q, 1, c] + g22 * lval[q, 2, c]
-                s += v0 * v0 + v1 * v1 + v2 * v2
-            keep[q] = s >= tau2
+        if k < t0:
+            if not _chol3_inv(d00, d10, d11, d20, d21, d22, dinv[k]):
+                return False
+            # thinning: keep the blocks of row k with |L_kk^{-1} L_kj|_F >= tau
+            for t in range(top, n):
+                j = stack[t]
+                if j < t0:
+                    q = nxt[j] - 1
+                    keep[q] = _keep(dinv, k, lval, q, tau2)
+        else:
+            # row k of the root's Schur complement: what is left in x and d
+            a = 3 * (k - t0)
+            for i in range(t0, k):
+                b = 3 * (i - t0)
+                for r in range(3):
+                    for c in range(3):
+                        dense[a + r, b + c] = x[i, r, c]
+                        x[i, r, c] = 0.0
+            dense[a, a] = d00
+            dense[a + 1, a] = d10
+            dense[a + 1, a + 1] = d11
+            dense[a + 2, a] = d20
+            dense[a + 2, a + 1] = d21
+            dense[a + 2, a + 2] = d22
+    if not dense_cholesky(dense, nd):
+        return False
+    # the root's blocks into L (its columns are dense: column j holds rows j+1..n-1) and its L_kk^{-1}
+    for k in range(t0, n):
+        a = 3 * (k - t0)
+        for j in range(t0, k):
+            b = 3 * (j - t0)
+            q = colptr[j] + k - j - 1
+            lrow[q] = k
+            for r in range(3):
+                for c in range(3):
+                    lval[q, r, c] = dense[a + r, b + c]
+        l00 = dense[a, a]
+        l10 = dense[a + 1, a]
+        l11 = dense[a + 1, a + 1]
+        l20 = dense[a + 2, a]
+        l21 = dense[a + 2, a + 1]
+        l22 = dense[a + 2, a + 2]
+        i00 = 1.0 / l00
+        i11 = 1.0 / l11
+        i22 = 1.0 / l22
+        i10 = -l10 * i00 * i11
+        dinv[k, 0, 0] = i00
+        dinv[k, 0, 1] = 0.0
+        dinv[k, 0, 2] = 0.0
+        dinv[k, 1, 0] = i10
+        dinv[k, 1, 1] = i11
+        dinv[k, 1, 2] = 0.0
+        dinv[k, 2, 0] = -(l20 * i00 + l21 * i10) * i22
+        dinv[k, 2, 1] = -l21 * i11 * i22
+        dinv[k, 2, 2] = i22
     m = 0
     for j in range(n):
         pcolptr[j] = m
         for q in range(colptr[j], colptr[j + 1]):
-            if keep[q]:
-                prow[m] = lrow[q]
+            k = lrow[q]
+            # rows < t0 were tested when their row was finished; the root rows only now have L_kk^{-1}
+            if keep[q] if k < t0 else _keep(dinv, k, lval, q, tau2):
+                prow[m] = k
                 for r in range(3):
                     for c in range(3):
                         pval[m, r, c] = lval[q, r, c]
@@ -305,9 +467,9 @@ def precondition(n, colptr, lrow, lval, dinv, w, two):
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
+        u0 = 0.0
+        u1 = 0.0
+        u2 = 0.0
         for q in range(colptr[j], colptr[j + 1]):
             i = lrow[q]
             m00 = lval[q, 0, 0]
@@ -329,9 +491,9 @@ def precondition(n, colptr, lrow, lval, dinv, w, two):
                 x0 = w[i, 3]
                 x1 = w[i, 4]
                 x2 = w[i, 5]
-                t0 += m00 * x0 + m10 * x1 + m20 * x2
-                t1 += m01 * x0 + m11 * x1 + m21 * x2
-                t2 += m02 * x0 + m12 * x1 + m22 * x2
+                u0 += m00 * x0 + m10 * x1 + m20 * x2
+                u1 += m01 * x0 + m11 * x1 + m21 * x2
+                u2 += m02 * x0 + m12 * x1 + m22 * x2
         e00 = dinv[j, 0, 0]
         e10 = dinv[j, 1, 0]
         e11 = dinv[j, 1, 1]
@@ -345,9 +507,9 @@ def precondition(n, colptr, lrow, lval, dinv, w, two):
         w[j, 1] = e11 * y1 + e21 * y2
         w[j, 2] = e22 * y2
         if two:
-            y0 = w[j, 3] - t0
-            y1 = w[j, 4] - t1
-            y2 = w[j, 5] - t2
+            y0 = w[j, 3] - u0
+            y1 = w[j, 4] - u1
+            y2 = w[j, 5] - u2
             w[j, 3] = e00 * y0 + e10 * y1 + e20 * y2
             w[j, 4] = e11 * y1 + e21 * y2
             w[j, 5] = e22 * y2
@@ -527,8 +689,9 @@ class BlockCholesky:
     def __init__(self, n: int, pi: np.ndarray, pj: np.ndarray, perm: np.ndarray | None = None) -> None:
         self.n = n
         self.perm = minimum_degree_order(n, pi, pj) if perm is None else np.asarray(perm, np.int64)
-        (self.iperm, self.rowptr, self.col, self.slot, self.trans, self.parent,
-         self.colptr) = symbolic(n, pi, pj, self.perm)
+        (self.iperm, self.rowptr, self.col, self.slot, self.trans, self.parent, self.colptr,
+         t0) = symbolic(n, pi, pj, self.perm)
+        self.t0 = int(t0)
         self._allocate(pi.shape[0])
 
     def _allocate(self, m: int) -> None:
@@ -546,9 +709,26 @@ class BlockCholesky:
         """A copy sharing the ordering and pattern, with its own zeroed numeric arrays."""
         c = BlockCholesky.__new__(BlockCholesky)
         c.n = self.n
+        c.t0 = self.t0
         for k in self.SYMBOLIC:
             setattr(c, k, getattr(self, k))
         c._allocate(self.off.shape[0])
+        return c
+
+    def state(self) -> dict[str, np.ndarray]:
+        """All arrays, for a checkpoint (``from_state`` restores them)."""
+        out = {k: getattr(self, k) for k in self.SYMBOLIC + self.NUMERIC}
+        out["t0"] = np.array(self.t0, np.int64)
+        return out
+
+    @classmethod
+    def from_state(cls, n: int, state: dict[str, np.ndarray]) -> BlockCholesky:
+        """The BlockCholesky saved by ``state``."""
+        c = cls.__new__(cls)
+        c.n = n
+        c.t0 = int(state["t0"])
+        for k in cls.SYMBOLIC + cls.NUMERIC:
+            setattr(c, k, np.array(state[k]))
         return c
 
     @property
@@ -559,7 +739,7 @@ class BlockCholesky:
     def factor(self, drop_tol: float = 0.0) -> bool:
         """Numeric factorisation of the assembled (diag, off) and its thinned preconditioner copy; False if the
         matrix is not positive definite."""
-        return bool(factorize(self.n, self.diag, self.off, self.rowptr, self.col, self.parent, self.colptr,
+        return bool(factorize(self.n, self.t0, self.diag, self.off, self.rowptr, self.col, self.parent, self.colptr,
                               self.lrow, self.lval, self.dinv, drop_tol, self.pcolptr, self.prow, self.pval))
 
     def solve(self, b: np.ndarray, x: np.ndarray, nlanes: int, tol: float, max_iter: int) -> int:

@@ -65,3 +65,22 @@ def test_thinned_preconditioner_meets_the_tolerance_per_lane(system):
     q1 = _unlanes(c, x1)
     assert np.linalg.norm(big @ q1[0] - b[0]) <= 1e-8 * np.linalg.norm(b[0])
     assert np.all(x1[:, 3:] == 0.0)
+
+
+@pytest.mark.parametrize("m", [1, 2, 5, 6, 7, 33])
+def test_dense_root_cholesky(m):
+    from reference_sim.solver import dense_cholesky
+
+    rng = np.random.default_rng(m)
+    b = rng.normal(size=(m, m))
+    a = b @ b.T + m * np.eye(m)
+    f = a.copy()
+    assert dense_cholesky(f, m)
+    assert np.allclose(np.tril(f), np.linalg.cholesky(a), rtol=0, atol=1e-12 * np.abs(a).max())
+    a[m - 1, m - 1] = -1.0  # not positive definite
+    assert not dense_cholesky(a.copy(), m)
+
+
+def test_root_supernode_is_used(system):
+    sim, c, big = system
+    assert 1 < c.n - c.t0 < c.n  # a dense root, and sparse columns before it

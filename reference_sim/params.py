@@ -37,9 +37,9 @@ class Params:
     overlap_tangential_target: float = 0.02  # adaptive mode: keep max tangential stretch below this
     solver_tol: float = 1e-6  # PCG: ||R q - F|| <= solver_tol * ||F|| for every right-hand side
     solver_max_iter: int = 200  # PCG iterations before a fresh factorisation is forced
-    refactor_iter: int = 8  # always refactorise the preconditioner after a solve needing more iterations
-    factor_cost: float = 8.0  # a factorisation costs about this many PCG iterations (refactorisation rule)
-    precond_drop: float = 1e-3  # preconditioner drops L blocks with |L_kk^-1 L_kj| below this
+    refactor_iter: int = 12  # always refactorise the preconditioner after a solve needing more iterations
+    factor_cost: float = 24.0  # a factorisation costs about this many PCG iterations (refactorisation rule)
+    precond_drop: float = 3e-3  # preconditioner drops L blocks with |L_kk^-1 L_kj| below this
     skin: float = 0.4  # neighbour-list skin (units of a)
     max_overlap: float = 0.5  # blow-up guard: an overlap a_i + a_j - r above this (units of a) stops the run
     jam_rate: float | None = None  # stress control: if set, a shear rate <= jam_rate stops the run at once

@@ -30,7 +30,7 @@ from .stress import contact_stress, gu_stress, me_stress, repulsion_stress
 
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
 _CHECKPOINT_VERSION = 4
-_REORDER_FILL = 1.25  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
+_REORDER_FILL = 1.1  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
 
 
 class SimulationError(RuntimeError):

@@ -28,6 +28,8 @@ class CfnGroup(click.Group):
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
+        except (click.exceptions.Exit, click.exceptions.Abort):
+            raise  # click's own control flow (``--help``, Ctrl-C); both subclass RuntimeError
         except (FrameError, PluginError, ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
             message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             if isinstance(exc, FileNotFoundError) and exc.filename:

@@ -44,6 +44,18 @@ def test_help_imports_no_heavy_library():
     assert out.strip().splitlines()[-1] == "HEAVY []"
 
 
+def test_every_command_help_exits_cleanly():
+    """`cfntool CMD --help` prints its help and exits 0 (click's Exit is a RuntimeError, which the
+    group's error handler must let through rather than report as "Error: 0")."""
+    main_help = subprocess.run([CFNTOOL, "--help"], capture_output=True, text=True, check=True).stdout
+    commands = [line.split()[0] for line in main_help.split("Commands:")[1].splitlines() if line.strip()]
+    assert {"analyze", "simulate", "sweep", "vtk"} <= set(commands)
+    for command in commands:
+        out = subprocess.run([CFNTOOL, command, "--help"], capture_output=True, text=True)
+        assert out.returncode == 0 and out.stderr == "", (command, out.stderr)
+        assert out.stdout.startswith(f"Usage: cfntool {command}"), command
+
+
 def test_plugins_json_lists_builtins_with_distribution():
     out = subprocess.run([CFNTOOL, "plugins", "--json"], capture_output=True, text=True, check=True)
     info = json.loads(out.stdout)

@@ -15,6 +15,8 @@ from cfntool import FrameError
 from cfntool_plugins.lammps import open_lammps
 
 FIX = Path(__file__).parent / "fixtures" / "lammps" / "2d"
+# the sparse fixtures (every 0.6 strain) warn that strain unwrapping is ambiguous; test_lammps.py tests that
+pytestmark = pytest.mark.filterwarnings("ignore:.*strain is unwrapped")
 
 
 @pytest.fixture(autouse=True)

@@ -186,6 +186,62 @@ def dense_cholesky(a, m):
 
 
 @njit(cache=True, inline="always")
+def _block(a, q):
+    """Block a[q] (3x3) as nine scalars, row-major; inlined, they stay in registers."""
+    return (a[q, 0, 0], a[q, 0, 1], a[q, 0, 2], a[q, 1, 0], a[q, 1, 1], a[q, 1, 2],
+            a[q, 2, 0], a[q, 2, 1], a[q, 2, 2])
+
+
+@njit(cache=True, inline="always")
+def _lower(a, k):
+    """Lower triangle of block a[k] as (00, 10, 11, 20, 21, 22)."""
+    return a[k, 0, 0], a[k, 1, 0], a[k, 1, 1], a[k, 2, 0], a[k, 2, 1], a[k, 2, 2]
+
+
+@njit(cache=True, inline="always")
+def _mul(m, v0, v1, v2):
+    """M v for a block from _block."""
+    return (m[0] * v0 + m[1] * v1 + m[2] * v2, m[3] * v0 + m[4] * v1 + m[5] * v2,
+            m[6] * v0 + m[7] * v1 + m[8] * v2)
+
+
+@njit(cache=True, inline="always")
+def _tmul(m, v0, v1, v2):
+    """M^T v for a block from _block."""
+    return (m[0] * v0 + m[3] * v1 + m[6] * v2, m[1] * v0 + m[4] * v1 + m[7] * v2,
+            m[2] * v0 + m[5] * v1 + m[8] * v2)
+
+
+@njit(cache=True, inline="always")
+def _sub_mul(x, i, r, m, v0, v1, v2):
+    """x[i, r, :] -= M v for a block from _block."""
+    a0, a1, a2 = _mul(m, v0, v1, v2)
+    x[i, r, 0] -= a0
+    x[i, r, 1] -= a1
+    x[i, r, 2] -= a2
+
+
+@njit(cache=True, inline="always")
+def _put(w, i, o, v0, v1, v2):
+    """w[i, o:o+3] = v (one lane of a vector row)."""
+    w[i, o] = v0
+    w[i, o + 1] = v1
+    w[i, o + 2] = v2
+
+
+@njit(cache=True, inline="always")
+def _lmul(e, v0, v1, v2):
+    """E v for a lower triangle from _lower."""
+    return e[0] * v0, e[1] * v0 + e[2] * v1, e[3] * v0 + e[4] * v1 + e[5] * v2
+
+
+@njit(cache=True, inline="always")
+def _ltmul(e, v0, v1, v2):
+    """E^T v for a lower triangle from _lower."""
+    return e[0] * v0 + e[1] * v1 + e[3] * v2, e[2] * v1 + e[4] * v2, e[5] * v2
+
+
+@njit(cache=True, inline="always")
 def _chol3_inv(d00, d10, d11, d20, d21, d22, out):
     """out = L^{-1} with d = L L^T (3x3, lower part given); returns False if d is not positive definite."""
     if not d00 > 0.0:
@@ -223,17 +279,10 @@ def _chol3_inv(d00, d10, d11, d20, d21, d22, out):
 @njit(cache=True, inline="always")
 def _keep(dinv, k, lval, q, tau2):
     """|L_kk^{-1} L_kj|_F^2 >= tau^2 for block q of row k (dinv lower triangular)."""
-    g00 = dinv[k, 0, 0]
-    g10 = dinv[k, 1, 0]
-    g11 = dinv[k, 1, 1]
-    g20 = dinv[k, 2, 0]
-    g21 = dinv[k, 2, 1]
-    g22 = dinv[k, 2, 2]
+    g = _lower(dinv, k)
     s = 0.0
     for c in range(3):
-        v0 = g00 * lval[q, 0, c]
-        v1 = g10 * lval[q, 0, c] + g11 * lval[q, 1, c]
-        v2 = g20 * lval[q, 0, c] + g21 * lval[q, 1, c] + g22 * lval[q, 2, c]
+        v0, v1, v2 = _lmul(g, lval[q, 0, c], lval[q, 1, c], lval[q, 2, c])
         s += v0 * v0 + v1 * v1 + v2 * v2
     return s >= tau2
 
@@ -277,56 +326,26 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
                 ln -= 1
                 top -= 1
                 stack[top] = path[ln]
-        d00 = diag[k, 0, 0]
-        d10 = diag[k, 1, 0]
-        d11 = diag[k, 1, 1]
-        d20 = diag[k, 2, 0]
-        d21 = diag[k, 2, 1]
-        d22 = diag[k, 2, 2]
+        d00, d10, d11, d20, d21, d22 = _lower(diag, k)
         for t in range(top, n):
             j = stack[t]
             if j >= t0:
                 continue  # root columns: eliminated by dense_cholesky
             # L_kj = X_j L_jj^{-T} (dinv_j lower triangular)
-            e00 = dinv[j, 0, 0]
-            e10 = dinv[j, 1, 0]
-            e11 = dinv[j, 1, 1]
-            e20 = dinv[j, 2, 0]
-            e21 = dinv[j, 2, 1]
-            e22 = dinv[j, 2, 2]
-            l00 = x[j, 0, 0] * e00
-            l01 = x[j, 0, 0] * e10 + x[j, 0, 1] * e11
-            l02 = x[j, 0, 0] * e20 + x[j, 0, 1] * e21 + x[j, 0, 2] * e22
-            l10 = x[j, 1, 0] * e00
-            l11 = x[j, 1, 0] * e10 + x[j, 1, 1] * e11
-            l12 = x[j, 1, 0] * e20 + x[j, 1, 1] * e21 + x[j, 1, 2] * e22
-            l20 = x[j, 2, 0] * e00
-            l21 = x[j, 2, 0] * e10 + x[j, 2, 1] * e11
-            l22 = x[j, 2, 0] * e20 + x[j, 2, 1] * e21 + x[j, 2, 2] * e22
+            e = _lower(dinv, j)
+            l00, l01, l02 = _lmul(e, x[j, 0, 0], x[j, 0, 1], x[j, 0, 2])
+            l10, l11, l12 = _lmul(e, x[j, 1, 0], x[j, 1, 1], x[j, 1, 2])
+            l20, l21, l22 = _lmul(e, x[j, 2, 0], x[j, 2, 1], x[j, 2, 2])
             for r in range(3):
                 for c in range(3):
                     x[j, r, c] = 0.0
             # X_i -= L_kj L_ij^T for the rows i < k already in column j
             for q in range(np.uint64(colptr[j]), np.uint64(nxt[j])):
                 i = np.uint64(lrow[q])
-                m00 = lval[q, 0, 0]
-                m01 = lval[q, 0, 1]
-                m02 = lval[q, 0, 2]
-                m10 = lval[q, 1, 0]
-                m11 = lval[q, 1, 1]
-                m12 = lval[q, 1, 2]
-                m20 = lval[q, 2, 0]
-                m21 = lval[q, 2, 1]
-                m22 = lval[q, 2, 2]
-                x[i, 0, 0] -= l00 * m00 + l01 * m01 + l02 * m02
-                x[i, 0, 1] -= l00 * m10 + l01 * m11 + l02 * m12
-                x[i, 0, 2] -= l00 * m20 + l01 * m21 + l02 * m22
-                x[i, 1, 0] -= l10 * m00 + l11 * m01 + l12 * m02
-                x[i, 1, 1] -= l10 * m10 + l11 * m11 + l12 * m12
-                x[i, 1, 2] -= l10 * m20 + l11 * m21 + l12 * m22
-                x[i, 2, 0] -= l20 * m00 + l21 * m01 + l22 * m02
-                x[i, 2, 1] -= l20 * m10 + l21 * m11 + l22 * m12
-                x[i, 2, 2] -= l20 * m20 + l21 * m21 + l22 * m22
+                m = _block(lval, q)
+                _sub_mul(x, i, 0, m, l00, l01, l02)
+                _sub_mul(x, i, 1, m, l10, l11, l12)
+                _sub_mul(x, i, 2, m, l20, l21, l22)
             d00 -= l00 * l00 + l01 * l01 + l02 * l02
             d10 -= l10 * l00 + l11 * l01 + l12 * l02
             d11 -= l10 * l10 + l11 * l11 + l12 * l12
@@ -419,166 +438,77 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
 @njit(cache=True, fastmath=_FAST)
 def precondition(n, colptr, lrow, lval, dinv, w, two):
     """w <- (L L^T)^{-1} w (permuted order), lane 0 and, if ``two``, lane 1."""
+    z0 = z1 = z2 = u0 = u1 = u2 = 0.0
     for j in range(np.uint64(n)):
-        e00 = dinv[j, 0, 0]
-        e10 = dinv[j, 1, 0]
-        e11 = dinv[j, 1, 1]
-        e20 = dinv[j, 2, 0]
-        e21 = dinv[j, 2, 1]
-        e22 = dinv[j, 2, 2]
-        y0 = w[j, 0]
-        y1 = w[j, 1]
-        y2 = w[j, 2]
-        z0 = e00 * y0
-        z1 = e10 * y0 + e11 * y1
-        z2 = e20 * y0 + e21 * y1 + e22 * y2
-        w[j, 0] = z0
-        w[j, 1] = z1
-        w[j, 2] = z2
-        u0 = 0.0
-        u1 = 0.0
-        u2 = 0.0
+        e = _lower(dinv, j)
+        z0, z1, z2 = _lmul(e, w[j, 0], w[j, 1], w[j, 2])
+        _put(w, j, 0, z0, z1, z2)
         if two:
-            y0 = w[j, 3]
-            y1 = w[j, 4]
-            y2 = w[j, 5]
-            u0 = e00 * y0
-            u1 = e10 * y0 + e11 * y1
-            u2 = e20 * y0 + e21 * y1 + e22 * y2
-            w[j, 3] = u0
-            w[j, 4] = u1
-            w[j, 5] = u2
+            u0, u1, u2 = _lmul(e, w[j, 3], w[j, 4], w[j, 5])
+            _put(w, j, 3, u0, u1, u2)
         for q in range(np.uint64(colptr[j]), np.uint64(colptr[j + 1])):
             i = np.uint64(lrow[q])
-            m00 = lval[q, 0, 0]
-            m01 = lval[q, 0, 1]
-            m02 = lval[q, 0, 2]
-            m10 = lval[q, 1, 0]
-            m11 = lval[q, 1, 1]
-            m12 = lval[q, 1, 2]
-            m20 = lval[q, 2, 0]
-            m21 = lval[q, 2, 1]
-            m22 = lval[q, 2, 2]
-            w[i, 0] -= m00 * z0 + m01 * z1 + m02 * z2
-            w[i, 1] -= m10 * z0 + m11 * z1 + m12 * z2
-            w[i, 2] -= m20 * z0 + m21 * z1 + m22 * z2
+            m = _block(lval, q)
+            a0, a1, a2 = _mul(m, z0, z1, z2)
+            _put(w, i, 0, w[i, 0] - a0, w[i, 1] - a1, w[i, 2] - a2)
             if two:
-                w[i, 3] -= m00 * u0 + m01 * u1 + m02 * u2
-                w[i, 4] -= m10 * u0 + m11 * u1 + m12 * u2
-                w[i, 5] -= m20 * u0 + m21 * u1 + m22 * u2
+                a0, a1, a2 = _mul(m, u0, u1, u2)
+                _put(w, i, 3, w[i, 3] - a0, w[i, 4] - a1, w[i, 5] - a2)
     for j in range(n - 1, -1, -1):
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        u0 = 0.0
-        u1 = 0.0
-        u2 = 0.0
+        s0 = s1 = s2 = 0.0
+        u0 = u1 = u2 = 0.0
         for q in range(np.uint64(colptr[j]), np.uint64(colptr[j + 1])):
             i = np.uint64(lrow[q])
-            m00 = lval[q, 0, 0]
-            m01 = lval[q, 0, 1]
-            m02 = lval[q, 0, 2]
-            m10 = lval[q, 1, 0]
-            m11 = lval[q, 1, 1]
-            m12 = lval[q, 1, 2]
-            m20 = lval[q, 2, 0]
-            m21 = lval[q, 2, 1]
-            m22 = lval[q, 2, 2]
-            x0 = w[i, 0]
-            x1 = w[i, 1]
-            x2 = w[i, 2]
-            s0 += m00 * x0 + m10 * x1 + m20 * x2
-            s1 += m01 * x0 + m11 * x1 + m21 * x2
-            s2 += m02 * x0 + m12 * x1 + m22 * x2
+            m = _block(lval, q)
+            a0, a1, a2 = _tmul(m, w[i, 0], w[i, 1], w[i, 2])
+            s0 += a0
+            s1 += a1
+            s2 += a2
             if two:
-                x0 = w[i, 3]
-                x1 = w[i, 4]
-                x2 = w[i, 5]
-                u0 += m00 * x0 + m10 * x1 + m20 * x2
-                u1 += m01 * x0 + m11 * x1 + m21 * x2
-                u2 += m02 * x0 + m12 * x1 + m22 * x2
-        e00 = dinv[j, 0, 0]
-        e10 = dinv[j, 1, 0]
-        e11 = dinv[j, 1, 1]
-        e20 = dinv[j, 2, 0]
-        e21 = dinv[j, 2, 1]
-        e22 = dinv[j, 2, 2]
-        y0 = w[j, 0] - s0
-        y1 = w[j, 1] - s1
-        y2 = w[j, 2] - s2
-        w[j, 0] = e00 * y0 + e10 * y1 + e20 * y2
-        w[j, 1] = e11 * y1 + e21 * y2
-        w[j, 2] = e22 * y2
+                a0, a1, a2 = _tmul(m, w[i, 3], w[i, 4], w[i, 5])
+                u0 += a0
+                u1 += a1
+                u2 += a2
+        e = _lower(dinv, j)
+        a0, a1, a2 = _ltmul(e, w[j, 0] - s0, w[j, 1] - s1, w[j, 2] - s2)
+        _put(w, j, 0, a0, a1, a2)
         if two:
-            y0 = w[j, 3] - u0
-            y1 = w[j, 4] - u1
-            y2 = w[j, 5] - u2
-            w[j, 3] = e00 * y0 + e10 * y1 + e20 * y2
-            w[j, 4] = e11 * y1 + e21 * y2
-            w[j, 5] = e22 * y2
+            a0, a1, a2 = _ltmul(e, w[j, 3] - u0, w[j, 4] - u1, w[j, 5] - u2)
+            _put(w, j, 3, a0, a1, a2)
 
 
 @njit(cache=True, fastmath=_FAST)
 def matvec(n, diag, off, rowptr, col, x, y, two):
     """y = R x in the permuted row form, lane 0 and, if ``two``, lane 1 (one pass over the blocks)."""
+    a3 = a4 = a5 = 0.0
     for k in range(np.uint64(n)):
-        x0 = x[k, 0]
-        x1 = x[k, 1]
-        x2 = x[k, 2]
-        a0 = diag[k, 0, 0] * x0 + diag[k, 0, 1] * x1 + diag[k, 0, 2] * x2
-        a1 = diag[k, 1, 0] * x0 + diag[k, 1, 1] * x1 + diag[k, 1, 2] * x2
-        a2 = diag[k, 2, 0] * x0 + diag[k, 2, 1] * x1 + diag[k, 2, 2] * x2
-        x3 = 0.0
-        x4 = 0.0
-        x5 = 0.0
-        a3 = 0.0
-        a4 = 0.0
-        a5 = 0.0
+        d = _block(diag, k)
+        x0, x1, x2 = x[k, 0], x[k, 1], x[k, 2]
+        a0, a1, a2 = _mul(d, x0, x1, x2)
+        x3 = x4 = x5 = 0.0
         if two:
-            x3 = x[k, 3]
-            x4 = x[k, 4]
-            x5 = x[k, 5]
-            a3 = diag[k, 0, 0] * x3 + diag[k, 0, 1] * x4 + diag[k, 0, 2] * x5
-            a4 = diag[k, 1, 0] * x3 + diag[k, 1, 1] * x4 + diag[k, 1, 2] * x5
-            a5 = diag[k, 2, 0] * x3 + diag[k, 2, 1] * x4 + diag[k, 2, 2] * x5
+            x3, x4, x5 = x[k, 3], x[k, 4], x[k, 5]
+            a3, a4, a5 = _mul(d, x3, x4, x5)
         for q in range(np.uint64(rowptr[k]), np.uint64(rowptr[k + 1])):
             c = np.uint64(col[q])
-            m00 = off[q, 0, 0]
-            m01 = off[q, 0, 1]
-            m02 = off[q, 0, 2]
-            m10 = off[q, 1, 0]
-            m11 = off[q, 1, 1]
-            m12 = off[q, 1, 2]
-            m20 = off[q, 2, 0]
-            m21 = off[q, 2, 1]
-            m22 = off[q, 2, 2]
-            v0 = x[c, 0]
-            v1 = x[c, 1]
-            v2 = x[c, 2]
-            a0 += m00 * v0 + m01 * v1 + m02 * v2
-            a1 += m10 * v0 + m11 * v1 + m12 * v2
-            a2 += m20 * v0 + m21 * v1 + m22 * v2
-            y[c, 0] += m00 * x0 + m10 * x1 + m20 * x2
-            y[c, 1] += m01 * x0 + m11 * x1 + m21 * x2
-            y[c, 2] += m02 * x0 + m12 * x1 + m22 * x2
+            m = _block(off, q)
+            b0, b1, b2 = _mul(m, x[c, 0], x[c, 1], x[c, 2])
+            a0 += b0
+            a1 += b1
+            a2 += b2
+            b0, b1, b2 = _tmul(m, x0, x1, x2)
+            _put(y, c, 0, y[c, 0] + b0, y[c, 1] + b1, y[c, 2] + b2)
             if two:
-                v0 = x[c, 3]
-                v1 = x[c, 4]
-                v2 = x[c, 5]
-                a3 += m00 * v0 + m01 * v1 + m02 * v2
-                a4 += m10 * v0 + m11 * v1 + m12 * v2
-                a5 += m20 * v0 + m21 * v1 + m22 * v2
-                y[c, 3] += m00 * x3 + m10 * x4 + m20 * x5
-                y[c, 4] += m01 * x3 + m11 * x4 + m21 * x5
-                y[c, 5] += m02 * x3 + m12 * x4 + m22 * x5
+                b0, b1, b2 = _mul(m, x[c, 3], x[c, 4], x[c, 5])
+                a3 += b0
+                a4 += b1
+                a5 += b2
+                b0, b1, b2 = _tmul(m, x3, x4, x5)
+                _put(y, c, 3, y[c, 3] + b0, y[c, 4] + b1, y[c, 5] + b2)
         # rows above k only add to columns below them: y[k] is complete up to the rows still to come
-        y[k, 0] = a0
-        y[k, 1] = a1
-        y[k, 2] = a2
+        _put(y, k, 0, a0, a1, a2)
         if two:
-            y[k, 3] = a3
-            y[k, 4] = a4
-            y[k, 5] = a5
+            _put(y, k, 3, a3, a4, a5)
 
 
 @njit(cache=True, inline="always")

@@ -40,27 +40,32 @@ def interaction_range(ai, aj, lub_max_gap):
     return ai + aj + lub_max_gap * min(ai, aj)
 
 
+@njit(cache=True, inline="always")
+def _append(pi, pj, m, i, j):
+    """Store pair m = (i, j), doubling the arrays when full; returns the (possibly new) arrays."""
+    if m == pi.shape[0]:
+        grown_i = np.empty(2 * m, np.int64)
+        grown_j = np.empty(2 * m, np.int64)
+        grown_i[:m] = pi[:m]
+        grown_j[:m] = pj[:m]
+        pi, pj = grown_i, grown_j
+    pi[m] = i
+    pj[m] = j
+    return pi, pj
+
+
 @njit(cache=True)
 def _pairs_brute(pos, radii, lx, ly, shear_offset, lub_max_gap, skin):
     n = pos.shape[0]
-    cap = 16 * n + 16
-    pi = np.empty(cap, np.int64)
-    pj = np.empty(cap, np.int64)
+    pi = np.empty(16 * n + 16, np.int64)
+    pj = np.empty(16 * n + 16, np.int64)
     m = 0
     for i in range(n):
         for j in range(i + 1, n):
             dx, dy, _ = pair_vector(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], lx, ly, shear_offset)
             rl = interaction_range(radii[i], radii[j], lub_max_gap) + skin
             if dx * dx + dy * dy < rl * rl:
-                if m == cap:
-                    cap *= 2
-                    pi2 = np.empty(cap, np.int64)
-                    pj2 = np.empty(cap, np.int64)
-                    pi2[:m] = pi[:m]
-                    pj2[:m] = pj[:m]
-                    pi, pj = pi2, pj2
-                pi[m] = i
-                pj[m] = j
+                pi, pj = _append(pi, pj, m, i, j)
                 m += 1
     return pi[:m].copy(), pj[:m].copy()
 
@@ -84,9 +89,8 @@ def _pairs_cells(pos, radii, lx, ly, shear_offset, lub_max_gap, skin, rmax, ncx,
         c = cy * ncx + cx
         nxt[i] = head[c]
         head[c] = i
-    cap = 16 * n + 16
-    pi = np.empty(cap, np.int64)
-    pj = np.empty(cap, np.int64)
+    pi = np.empty(16 * n + 16, np.int64)
+    pj = np.empty(16 * n + 16, np.int64)
     m = 0
     for i in range(n):
         for dcy in range(-1, 2):
@@ -109,15 +113,7 @@ def _pairs_cells(pos, radii, lx, ly, shear_offset, lub_max_gap, skin, rmax, ncx,
                         dx, dy, _ = pair_vector(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], lx, ly, shear_offset)
                         rl = interaction_range(radii[i], radii[j], lub_max_gap) + skin
                         if dx * dx + dy * dy < rl * rl:
-                            if m == cap:
-                                cap *= 2
-                                pi2 = np.empty(cap, np.int64)
-                                pj2 = np.empty(cap, np.int64)
-                                pi2[:m] = pi[:m]
-                                pj2[:m] = pj[:m]
-                                pi, pj = pi2, pj2
-                            pi[m] = i
-                            pj[m] = j
+                            pi, pj = _append(pi, pj, m, i, j)
                             m += 1
                     j = nxt[j]
     return pi[:m].copy(), pj[:m].copy()

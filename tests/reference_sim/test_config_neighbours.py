@@ -67,3 +67,17 @@ def test_cell_list_matches_brute_force_across_sheared_boundary(offset):
     radii = np.where(rng.uniform(size=400) < 0.5, 1.0, 1.4)
     pi, pj = find_pairs(pos, radii, lx, ly, offset, 0.5, 0.4)
     assert set(zip(pi.tolist(), pj.tolist(), strict=True)) == _all_pairs_brute(pos, radii, lx, ly, offset, 0.5, 0.4)
+
+
+@pytest.mark.parametrize("n", [40, 100])  # 40: brute-force search; 100: cell list
+def test_pair_arrays_grow_past_their_initial_capacity(n):
+    """Crushed clusters (an overlapping start) have more than the 16 N + 16 pairs first allocated."""
+    from reference_sim.neighbours import find_pairs
+
+    rng = np.random.default_rng(2)
+    lx = ly = 40.0
+    pos = rng.uniform(10.0, 11.0, (n, 2))  # every particle within reach of every other
+    radii = np.ones(n)
+    pi, pj = find_pairs(pos, radii, lx, ly, 3.0, 0.5, 0.1)
+    assert len(pi) == n * (n - 1) // 2 > 16 * n + 16
+    assert set(zip(pi.tolist(), pj.tolist(), strict=True)) == {(i, j) for i in range(n) for j in range(i + 1, n)}

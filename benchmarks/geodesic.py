@@ -1,7 +1,7 @@
 """Geodesic index benchmark: time per frame, sampled speed against error, memory, caveats.
 
 CFNs come from dense bidisperse disc packings (radii 1 and 1.4, equal area fractions, area
-fraction 0.82, periodic square box) relaxed to zero overlap by steepest descent on the
+fraction 0.80, periodic square box) relaxed to zero overlap by steepest descent on the
 harmonic overlap energy; contacts are pairs with gap <= tol (a_i + a_j), tol tuned so the mean
 degree is 3, found with cfntool.contacts.find_contacts. Packings are cached in bench_out/.
 

@@ -206,6 +206,37 @@ def main() -> None:
     write_doc(rows, args, size, gz_s, cfn10, mda, pandas_s is not None)
 
 
+HISTORY = "Runs of this benchmark on this VM, newest last (MB/s; the load from other jobs varied):"
+HISTORY_COLUMNS = ("text cold", "text warm", "gzip cold", "gzip warm", "binary", "text 10 fr.", "loadtxt",
+                   "MDAnalysis")
+
+
+def previous_runs() -> list[str]:
+    """The rows of the run history in the fragment written before (its table after HISTORY)."""
+    if not DOC.exists():
+        return []
+    text = DOC.read_text().splitlines()
+    start = next((k for k, line in enumerate(text) if line.startswith(("Runs of this benchmark", "Other runs"))),
+                 None)
+    if start is None:
+        return []
+    table = []
+    for line in text[start + 1:]:
+        if table and not line.startswith("|"):
+            break
+        if line.startswith("|"):
+            table.append(line)
+    return table[2:]  # without the header and the separator
+
+
+def history_row(rows, cfn10, mda) -> str:
+    """This run as one history row: its date and load, then MB/s in HISTORY_COLUMNS order."""
+    mbs = [f"{mb / s:.0f}" for _, _, s, mb in rows[:7]] + [f"{rows[-1][3] / rows[-1][2]:.1f}" if mda else "-"]
+    ratio = f"{mda[0] / cfn10:.1f}x" if mda else "-"
+    label = f"{datetime.date.today().isoformat()}, load {os.getloadavg()[0]:.1f}"
+    return f"| {label} | " + " | ".join(mbs) + f" | {ratio} |"
+
+
 def write_doc(rows, args, size, gz_s, cfn10, mda, has_pandas) -> None:
     model = next((line.split(":", 1)[1].strip() for line in
                   subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines()
@@ -237,6 +268,11 @@ def write_doc(rows, args, size, gz_s, cfn10, mda, has_pandas) -> None:
         lines.append("- MDAnalysis could not be installed or run (not timed)")
     lines += ["", f"gzip: {size['gz'] / 1e6 / gz_s:.0f} MB/s of compressed file.",
               "Goals: text >= 150 MB/s and >= 10x MDAnalysis; gzip >= 40 MB/s; binary >= 400 MB/s.", ""]
+    lines += [HISTORY, "", "| run | " + " | ".join(HISTORY_COLUMNS) + " | cfntool / MDAnalysis |",
+              "| --- |" + " ---: |" * (len(HISTORY_COLUMNS) + 1)]
+    lines += previous_runs() + [history_row(rows, cfn10, mda)]
+    lines += ["", "The zlib decompression of this file alone runs at about 160 MB/s here, and a cold gzip read",
+              "decompresses twice (index pass, then frames): with the cached index it decompresses once.", ""]
     DOC.write_text("\n".join(lines))
     print(f"wrote {DOC.relative_to(ROOT)}")
 

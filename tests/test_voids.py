@@ -73,6 +73,8 @@ def test_side_not_a_multiple_of_the_cell_stretches_cells(lengths, cell, shape):
     assert grid.shape == shape
     np.testing.assert_allclose(grid.cell_size * np.asarray(shape), lengths)
     np.testing.assert_allclose(grid.cell_volume * grid.n_cells, np.prod(lengths))
+    side = Voids(cell=cell).compute(frame, "nonsliding")["cell_side"]  # reported: what was used
+    assert side == pytest.approx(np.prod(np.asarray(lengths) / np.asarray(shape)) ** (1.0 / d))
 
 
 def test_side_not_a_multiple_places_particles_by_stretched_cells():

@@ -43,6 +43,7 @@ class Voids(Metric):
         "void_volume": "length^d: area in 2D, volume in 3D",
         "void_domains": "domains",
         "largest_domain": "cells",
+        "cell_side": "length (the frame's unit): the side actually used, box side / whole number of cells",
         "domain_size_histogram": "domains with 2^k <= size < 2^(k+1) cells, k = 0..size_bins-1 (last bin: larger too)",
     }
 
@@ -95,5 +96,6 @@ class Voids(Metric):
             "void_volume": empty * grid.cell_volume,
             "void_domains": grid.n_domains,
             "largest_domain": int(sizes.max()) if sizes.size else 0,
+            "cell_side": grid.cell_volume ** (1.0 / len(grid.shape)),
             "domain_size_histogram": np.bincount(bins, minlength=self.size_bins).astype(np.float64),
         }

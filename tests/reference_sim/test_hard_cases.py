@@ -89,28 +89,39 @@ def test_particle_without_neighbours():
 
 
 def _dense_high_stress(n, strain):
-    from reference_sim import Simulation, random_configuration
+    """Largest overlap, last frame and the JammedError (or None) of a phi 0.79, sigma = 100 run."""
+    from reference_sim import JammedError, Simulation, random_configuration
 
     sim = Simulation(random_configuration(n, 0.79, seed=11), params(control="stress", target=100.0))
     worst = 0.0
-    for snap in sim.run(strain=strain, output_strain=0.01):
-        assert np.isfinite(snap.stress).all() and np.isfinite(snap.velocities).all()
-        assert snap.shear_rate > 0
-        worst = max(worst, snap.max_overlap)
-    return worst, snap
+    try:
+        for snap in sim.run(strain=strain, output_strain=0.01):
+            assert np.isfinite(snap.stress).all() and np.isfinite(snap.velocities).all()
+            assert snap.shear_rate > 0
+            worst = max(worst, snap.max_overlap)
+    except JammedError as exc:
+        return worst, snap, exc
+    return worst, snap, None
 
 
 def test_phi079_sigma100_short():
-    worst, snap = _dense_high_stress(100, 0.06)
+    worst, snap, jammed = _dense_high_stress(100, 0.06)
+    assert jammed is None
     assert worst < 0.05  # kn = 1e4: overlaps stay a few per cent of a
     assert snap.contact_counts["total"] > 5
 
 
 @pytest.mark.slow
 def test_phi079_sigma100_long():
-    worst, snap = _dense_high_stress(500, 0.5)
+    """N = 500 shear-jams before strain 0.5 (the rate crawls towards 0 under the fixed stress, as
+    the phi 0.79, sigma = 30 sweep point does at strain 1.4): the stall detector stops it with a
+    JammedError after bounded overlaps and finite frames, never a hang or a blow-up."""
+    worst, snap, jammed = _dense_high_stress(500, 0.5)
     assert worst < 0.1
     assert snap.viscosity > 100
+    if jammed is not None:
+        assert jammed.reason == "strain increment" and jammed.strain > 0.1
+        assert jammed.strain >= snap.strain
 
 
 def test_low_stress_repulsion_dominated():

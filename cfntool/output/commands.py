@@ -47,6 +47,11 @@ def _layers_option(default: str) -> Any:
                         help=f"Contact layers: {', '.join(LAYERS)}.")
 
 
+def _frame_option(verb: str) -> Any:
+    return click.option("--frame", "frame_k", type=int, default=0, show_default=True,
+                        help=f"Frame to {verb}: index into the selected frames (-1 = last).")
+
+
 _metric_option = click.option("--option", "metric_options", multiple=True, metavar="METRIC.NAME=VALUE",
                               help="Metric option, e.g. geodesic.variant=sampled or voids.cell=2 (repeatable).")
 
@@ -105,8 +110,7 @@ def vtk(traj: str, out_dir: str, name: str | None, layers: str, metrics: str | N
 @click.command("export")
 @click.argument("traj")
 @reader_options
-@click.option("--frame", "frame_k", type=int, default=0, show_default=True,
-              help="Frame to export: index into the selected frames (-1 = last).")
+@_frame_option("export")
 @click.option("--out", required=True, type=click.Path(dir_okay=False),
               help="Output mesh file: .vtu, .xdmf, .msh (Gmsh 4.1), .vtk ... (any meshio format).")
 @click.option("--file-format", metavar="NAME", help="meshio format name [default: from --out's extension].")
@@ -129,8 +133,7 @@ def export(traj: str, frame_k: int, out: str, file_format: str | None, layers: s
 @click.command("snapshot")
 @click.argument("traj")
 @reader_options
-@click.option("--frame", "frame_k", type=int, default=0, show_default=True,
-              help="Frame to draw: index into the selected frames (-1 = last).")
+@_frame_option("draw")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="Picture file (.png, .pdf, .svg).")
 @click.option("--color", "colour", type=click.Choice(["network", "participation"]), default="network",
               show_default=True, help="Disc colours: in-network flag, or geodesic participation count.")

@@ -116,26 +116,6 @@ def bfs_sigma(indptr, indices, u, mark, seen, sigma, succ, queue):
     return tail
 
 
-@njit(cache=True)
-def _bfs(indptr, indices, u, mark, seen, queue):
-    seen[u] = mark
-    queue[0] = u
-    head = 0
-    tail = 1
-    while head < tail:
-        x = queue[head]
-        head += 1
-        d1 = seen[x] + 1
-        for e in range(indptr[x], indptr[x + 1]):
-            w = indices[e]
-            sw = seen[w]
-            new = np.int64(sw < mark)
-            queue[tail] = w
-            tail += new
-            seen[w] = sw + new * (d1 - sw)
-    return tail
-
-
 @njit(cache=True, inline="always")
 def _settle_tree(w, keep, parent, sub, cand, mark, counts, weight):
     """Reverse-sweep step at w in T_u: w's kept endpoints below (plus ``keep`` for w itself) go
@@ -300,7 +280,8 @@ def _make_source_totals(invariant):
         both are twice the exact answers.
         """
         seen, cand, queue, parent, info, sub, sigma, delta = _work(rank)
-        seen2, blocked, queue2, parent2, _, _, _, _ = _work(rank)  # blocked[v] == mark: u no candidate of T_v
+        # blocked[v] == mark: u no candidate of T_v; sigma2 and (for ``invariant``) parent2 are scratch
+        seen2, blocked, queue2, parent2, _, _, sigma2, _ = _work(rank)
         branch = np.empty(rank.shape[0], np.int32)
         out = np.zeros(sources.shape[0], np.int64)
         nk = np.zeros(sources.shape[0], np.int64)
@@ -315,7 +296,7 @@ def _make_source_totals(invariant):
             for e in range(indptr[u], indptr[u + 1]):
                 x = indices[e]
                 if invariant:
-                    nv2 = _bfs(indptr, indices, x, mark2, seen2, queue2)
+                    nv2 = bfs_sigma(indptr, indices, x, mark2, seen2, sigma2, parent2, queue2)
                     for k in range(nv2):
                         v = queue2[k]
                         if seen2[v] - mark2 == seen[v] - mark + 1:

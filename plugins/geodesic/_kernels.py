@@ -117,6 +117,14 @@ def bfs_sigma(indptr, indices, u, mark, seen, sigma, succ, queue):
 
 
 @njit(cache=True, inline="always")
+def _search(invariant, indptr, indices, u, mark, seen, sigma, cand, parent, info, queue):
+    """From source u: the BFS DAG with path counts (``invariant``) or the canonical tree T_u."""
+    if invariant:
+        return bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
+    return canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
+
+
+@njit(cache=True, inline="always")
 def _settle_tree(w, keep, parent, sub, cand, mark, counts, weight):
     """Reverse-sweep step at w in T_u: w's kept endpoints below (plus ``keep`` for w itself) go
     to counts[w] and to its parent. Leaves sub[w] = 0 for the next source; flags the parent."""
@@ -231,10 +239,7 @@ def _make_exact(invariant):
             off = _tile_offsets(m)
             bits[: off[-1]] = 0
             for u in range(base, base + m):
-                if invariant:
-                    nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
-                else:
-                    nvis = canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
+                nvis = _search(invariant, indptr, indices, u, mark, seen, sigma, cand, parent, info, queue)
                 lu = u - base
                 cu = lu >> 6
                 column = off[cu] - (cu << 6)  # word of B[v, u] is bits[column + v]
@@ -289,10 +294,7 @@ def _make_source_totals(invariant):
         mark2 = 0
         for i in range(sources.shape[0]):
             u = sources[i]
-            if invariant:
-                nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
-            else:
-                nvis = canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
+            nvis = _search(invariant, indptr, indices, u, mark, seen, sigma, cand, parent, info, queue)
             for e in range(indptr[u], indptr[u + 1]):
                 x = indices[e]
                 if invariant:
@@ -354,10 +356,7 @@ def _make_pilot(invariant):
         mark = 0
         for i in range(sources.shape[0]):
             u = sources[i]
-            if invariant:
-                nvis = bfs_sigma(indptr, indices, u, mark, seen, sigma, cand, queue)
-            else:
-                nvis = canonical_tree(indptr, indices, u, mark, seen, parent, info, queue)
+            nvis = _search(invariant, indptr, indices, u, mark, seen, sigma, cand, parent, info, queue)
             for k in range(nvis - 1, 0, -1):
                 w = queue[k]
                 if cand[w] != mark:

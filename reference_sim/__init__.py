@@ -6,9 +6,13 @@ of Simulation, random_configuration or read_lfdem_config.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ._numba_cache import clear_stale_numba_cache
 from .params import Params
+
+clear_stale_numba_cache(Path(__file__).parent)  # before any kernel is loaded
 
 if TYPE_CHECKING:
     from .config import Configuration, random_configuration, read_lfdem_config, write_lfdem_config

@@ -97,7 +97,9 @@ def _dense_high_stress(n, strain):
     try:
         for snap in sim.run(strain=strain, output_strain=0.01):
             assert np.isfinite(snap.stress).all() and np.isfinite(snap.velocities).all()
-            assert snap.shear_rate > 0
+            # no sign test on the rate: when the loaded contact network alone carries more than the
+            # target stress, the rate is transiently negative (elastic recoil), as in LF-DEM
+            assert np.isfinite(snap.shear_rate)
             worst = max(worst, snap.max_overlap)
     except JammedError as exc:
         return worst, snap, exc
@@ -113,12 +115,14 @@ def test_phi079_sigma100_short():
 
 @pytest.mark.slow
 def test_phi079_sigma100_long():
-    """N = 500 shear-jams before strain 0.5 (the rate crawls towards 0 under the fixed stress, as
-    the phi 0.79, sigma = 30 sweep point does at strain 1.4): the stall detector stops it with a
-    JammedError after bounded overlaps and finite frames, never a hang or a blow-up."""
+    """N = 500 shear-jams near strain 0.3-0.5 (where exactly depends on round-off: the flow is
+    chaotic). The rate crawls around 0, transiently negative, under the fixed stress, as the phi
+    0.79, sigma = 30 sweep point does at strain 1.4; the stall detector stops it with a JammedError
+    after bounded overlaps and finite frames, never a hang or a blow-up."""
     worst, snap, jammed = _dense_high_stress(500, 0.5)
     assert worst < 0.1
-    assert snap.viscosity > 100
+    assert snap.stress[1] == pytest.approx(100.0, rel=1e-6)  # the target is held, whatever the rate
+    assert abs(snap.viscosity) > 100
     if jammed is not None:
         assert jammed.reason == "strain increment" and jammed.strain > 0.1
         assert jammed.strain >= snap.strain

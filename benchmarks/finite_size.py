@@ -69,16 +69,20 @@ def run_size(n: int, args: argparse.Namespace) -> dict:
 
 
 def void_fraction_by_side(traj, skip: float) -> list[tuple[float, float, float]]:
-    """(cell side [a], mean, stderr) of the non-sliding void fraction on every grid of 7-30 cells per side."""
-    from cfntool.analysis import FrameOptions, analyze, plan
-    from cfntool.plugins import get_host
+    """(cell side [a], mean, stderr) of the non-sliding void fraction on every grid of 7-30 cells per side.
 
-    side = float(traj[0].box.lengths[0])
+    The frames are read once; each grid is the ``voids`` metric with ``cells``, reduced like ``analyze``
+    (block-averaged standard errors)."""
+    from cfntool.stats import summarize
+    from cfntool_plugins.voids import Voids
+
+    frames = [f for f in traj if f.strain >= skip]
+    side = float(frames[0].box.lengths[0])
     out = []
     for cells in range(max(7, int(side / 5.5)), min(30, int(side / 2.8)) + 1):
-        runs = plan(get_host().registry, ["voids"], ["nonsliding"], options={"voids": {"cells": cells}})
-        q = analyze(traj, runs, options=FrameOptions(skip_strain=skip)).summary()["metrics"]["voids"]["nonsliding"]
-        out.append((side / cells, q["void_fraction"]["mean"], q["void_fraction"]["stderr"]))
+        metric = Voids(cells=cells)
+        q = summarize([metric.compute(f, "nonsliding")["void_fraction"] for f in frames])
+        out.append((side / cells, q["mean"], q["stderr"]))
     return sorted(out)
 
 

@@ -94,8 +94,6 @@ def test_cfntool_analyze_reports_the_index_per_layer(tmp_path) -> None:
     from cfntool.synthetic import sheared_trajectory
 
     writers = get_host().registry.writers
-    if "h5md" not in writers:
-        pytest.skip("no h5md writer")
     traj = sheared_trajectory(n=100, frames=3, seed=4)
     path = tmp_path / "run.h5md"
     writers["h5md"].write(iter(traj), str(path), metadata=traj.metadata, n_frames=len(traj))

@@ -141,8 +141,13 @@ def geodesic_exact(
     also returns up to that many kept pairs (original ids, smaller first, sorted).
     """
     _check_variant(variant)
+    return _exact_on(component_graph(edges, n), variant, low_memory, max_pairs)
+
+
+def _exact_on(g: ComponentGraph, variant: str, low_memory: bool, max_pairs: int) -> GeodesicResult:
+    """geodesic_exact on an already built component graph."""
     k = _kernels()
-    g = component_graph(edges, n)
+    n = g.n
     invariant = variant == "invariant"
     counts = np.zeros(n)
     pairs = np.zeros((0 if low_memory else max_pairs, 2), np.int64)
@@ -169,18 +174,20 @@ def kept_paths(edges: np.ndarray, n: int, max_paths: int = 100_000) -> list[list
     For inspection and small graphs: one tree is rebuilt per distinct smaller endpoint.
     """
     k = _kernels()
-    result = geodesic_exact(edges, n, max_pairs=max_paths)
+    g = component_graph(edges, n)
+    result = _exact_on(g, "chemnetworks", False, max_paths)
     if result.n_kept > max_paths:
         raise ValueError(f"{result.n_kept} kept paths; raise max_paths (now {max_paths}) to list them all")
-    g = component_graph(edges, n)
     local = np.empty(n, np.int64)
     local[g.order] = np.arange(n)
     seen, _, queue, parent, info, *_ = k._work(g.rank)
     paths, mark = [], 0
-    for a in np.unique(result.kept_pairs[:, 0]):
+    pairs = result.kept_pairs  # sorted by the smaller endpoint: one tree per run of equal firsts
+    firsts, starts = np.unique(pairs[:, 0], return_index=True)
+    for a, lo, hi in zip(firsts, starts, [*starts[1:], len(pairs)]):
         nvis = k.canonical_tree(g.indptr, g.indices, local[a], mark, seen, parent, info, queue)
         mark = int(seen[queue[nvis - 1]]) + 1
-        for b in result.kept_pairs[result.kept_pairs[:, 0] == a, 1]:
+        for b in pairs[lo:hi, 1]:
             x, path = int(local[b]), []
             while x >= 0:
                 path.append(int(g.order[x]))

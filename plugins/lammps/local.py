@@ -29,6 +29,7 @@ import numpy as np
 
 from cfntool import Contacts, ContactState, FrameError
 from cfntool.contacts import classify_sliding
+from cfntool.sources import parse_mapping as parse_key_values
 
 KEYS = ("id1", "id2", "fn", "fnx", "fny", "fnz", "ftx", "fty", "ftz", "ft", "dx", "dy", "dz", "dist")
 ALIASES: dict[str, tuple[str, ...]] = {
@@ -56,9 +57,7 @@ def parse_mapping(value: str | Mapping[str, str] | None) -> dict[str, str] | Non
     if value is None:
         return None
     if isinstance(value, str):
-        from cfntool.sources import parse_mapping as parse_pairs
-
-        value = parse_pairs(value)
+        value = parse_key_values(value)
     mapping = {str(k): str(v) for k, v in value.items()}
     unknown = sorted(set(mapping) - set(KEYS))
     if unknown:

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from tests.reference_sim.dense_resistance import blocks, matrix
+
 DELTA = 1e-3
 
 
@@ -23,30 +25,6 @@ def sim_of(cfg, **kw):
     from reference_sim import Params, Simulation
 
     return Simulation(cfg, Params.preset("lfdem", **kw))
-
-
-def blocks(sim):
-    """R in the natural order: diagonal blocks (N,3,3) and R[pi[p], pj[p]] (M,3,3)."""
-    from reference_sim.resistance import assemble, natural_order
-
-    n, m = sim.n, sim.pi.size
-    diag = np.zeros((n, 3, 3))
-    off = np.zeros((m, 3, 3))
-    assemble(sim.radii, sim.params.sd_coeff, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, *natural_order(n, m), diag,
-             off)
-    return diag, off
-
-
-def matrix(sim):
-    n = sim.n
-    diag, off = blocks(sim)
-    big = np.zeros((3 * n, 3 * n))
-    for k in range(n):
-        big[3 * k:3 * k + 3, 3 * k:3 * k + 3] = diag[k]
-    for p, (i, j) in enumerate(zip(sim.pi, sim.pj, strict=True)):
-        big[3 * i:3 * i + 3, 3 * j:3 * j + 3] = off[p]
-        big[3 * j:3 * j + 3, 3 * i:3 * i + 3] = off[p].T
-    return big
 
 
 @pytest.mark.parametrize("a1,a2", [(1.0, 1.0), (1.0, 1.4), (1.4, 1.0)])

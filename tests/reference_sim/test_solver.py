@@ -5,25 +5,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.reference_sim.dense_resistance import matrix
+
 
 @pytest.fixture(scope="module")
 def system():
     from reference_sim import Params, Simulation, random_configuration
-    from reference_sim.resistance import assemble, natural_order
+    from reference_sim.resistance import assemble
 
     sim = Simulation(random_configuration(120, 0.78, seed=3), Params.preset("lfdem", control="stress", target=20.0))
     sim.advance_to(0.02)  # contacts: dashpot blocks next to lubrication blocks
-    n, m = sim.n, sim.pi.size
-    diag, off = np.zeros((n, 3, 3)), np.zeros((m, 3, 3))
-    assemble(sim.radii, 1.0, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, *natural_order(n, m), diag, off)
-    big = np.zeros((3 * n, 3 * n))
-    for k in range(n):
-        big[3 * k:3 * k + 3, 3 * k:3 * k + 3] = diag[k]
-    for p, (i, j) in enumerate(zip(sim.pi, sim.pj, strict=True)):
-        big[3 * i:3 * i + 3, 3 * j:3 * j + 3] = off[p]
-        big[3 * j:3 * j + 3, 3 * i:3 * i + 3] = off[p].T
+    big = matrix(sim)
     c = sim.chol.fresh()
-    assemble(sim.radii, 1.0, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, c.iperm, c.slot, c.trans, c.diag, c.off)
+    assemble(sim.radii, sim.params.sd_coeff, sim.pi, sim.pj, sim.nvec, sim.pc, sim.mode, c.iperm, c.slot, c.trans,
+             c.diag, c.off)
     return sim, c, big
 
 

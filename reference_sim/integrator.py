@@ -8,10 +8,11 @@ needs rebuilding, or when something went wrong (status codes below).
 Two schemes (Params.integrator). ``euler`` is LF-DEM's explicit Euler (integration_method 0). Its stiff
 contact springs sit at the explicit stability limit: the dt rule dt = disp_max / max(|U|, |w|) settles where
 the static contacts' tangential stretch flips sign every step, so most steps are spent on that oscillation
-and its amplitude biases the stresses. ``implicit_springs`` solves (R + dt K) q = F, the springs' stiffness K
-taken at the end of the step (forces.implicit_springs): the oscillation is gone, dt follows the sliding and
-particle speeds, and the matrix is built for dt before it is known, so dt is the previous step's, grown by at
-most ``dt_growth`` and never longer than the matrix assumed.
+and its amplitude biases the stresses. ``implicit_springs`` solves (R + theta dt K) q = F, the springs'
+stiffness K taken at theta dt into the step (Params.spring_theta: 1 the step's end, backward Euler; 0.5 its
+middle, trapezoidal, second order but undamped; forces.implicit_springs): the oscillation is gone, dt follows
+the sliding and particle speeds, and the matrix is built for dt before it is known, so dt is the previous
+step's, grown by at most ``dt_growth`` and never longer than the matrix assumed.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def solve_velocities(pos, radii, pi, pj, state, nvec, rr, kimg, pc, pce, mode, f
     n = radii.shape[0]
     ly = prm[P_LY]
     if prm[P_IMPL] > 0.0 and sv[V_DTA] > 0.0:
-        implicit_springs(radii, pi, pj, state, mode, pc, prm[P_KN], prm[P_KT], sv[V_DTA], pce)
+        implicit_springs(radii, pi, pj, state, mode, pc, prm[P_KN], prm[P_KT], sv[V_DTA] * prm[P_IMPL], pce)
         pc = pce
     assemble(radii, prm[P_SD], pi, pj, nvec, pc, mode, iperm, slot, trans, diag, off)
     loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl)

@@ -32,6 +32,7 @@ class Params:
     sd_coeff: float = 1.0  # one-body drag multiplier
     disp_max: float = 1e-3  # maximal displacement per step, units of a
     integrator: str = "implicit_springs"  # implicit_springs (contact springs at the step's end) | euler (LF-DEM's)
+    spring_theta: float = 1.0  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
     dt_growth: float = 1.5  # implicit_springs: a step is at most this factor longer than the previous one
     kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
     kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress
@@ -54,6 +55,8 @@ class Params:
             raise ValueError(f"control must be one of {_CONTROLS}, got {self.control!r}")
         if self.integrator not in _INTEGRATORS:
             raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {self.integrator!r}")
+        if not 0.5 <= self.spring_theta <= 1.0:
+            raise ValueError("spring_theta must lie in [0.5, 1] (0.5: trapezoidal springs, 1: backward Euler)")
         if not self.dt_growth > 1.0:
             raise ValueError("dt_growth must be > 1")
         if self.kn_mode not in _KN_MODES:

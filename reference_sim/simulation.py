@@ -233,7 +233,8 @@ class Simulation:
         prm[itg.P_JAM] = -math.inf if p.jam_rate is None else p.jam_rate
         prm[itg.P_STALL], prm[itg.P_AREA] = p.stall_strain_per_step, self.lx * self.ly
         prm[itg.P_DROP], prm[itg.P_FCOST] = p.precond_drop, p.factor_cost
-        prm[itg.P_IMPL], prm[itg.P_GROW] = float(p.integrator == "implicit_springs"), p.dt_growth
+        prm[itg.P_IMPL] = p.spring_theta if p.integrator == "implicit_springs" else 0.0  # 0: Euler
+        prm[itg.P_GROW] = p.dt_growth
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0
         iprm[itg.I_MAXIT], iprm[itg.I_REFIT], iprm[itg.I_STALLN] = p.solver_max_iter, p.refactor_iter, p.stall_steps

@@ -17,11 +17,13 @@ configuration at sigma = 10, and the cost of each kernel of a step at that state
 package too, from its own prefix.
 
 Speed against error: N = 500 at phi 0.76 (the LF-DEM-generated oracle configuration), sigma = 10, and sigma = 1
-and 30 for the defaults and LF-DEM's scheme. A common prefix to strain 1 with the defaults, then, from 3 states 0.1
+and 30 for the defaults and LF-DEM's scheme. A common prefix to strain 1 with the defaults, then, from 8 states 0.05
 strain apart, a window of 0.02 strain with outputs every 0.002 for each setting. That is short enough for the
 trajectories to stay together (the finest settings converge onto each other), so the deviations from the reference
-(explicit Euler at disp_max 1e-3/32, PCG tol 1e-10) are the discretisation error of each setting, not chaotic
-divergence.
+(explicit Euler at disp_max 1e-3/32, PCG tol 1e-10) are the discretisation error of each setting; where a window
+holds a bifurcation (a contact that slides in one run and holds in the other: the deviation jumps mid-window, for
+every coarse setting alike) it adds a deviation of either sign, so the table gives the mean over the starts with its
+standard error.
 """
 
 from __future__ import annotations
@@ -39,20 +41,27 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "tests" / "fixtures" / "validation" / "D2N500VF0.76Bidi1.4_0.5Square_1_.dat"
+SPACING = 0.05  # strain between the starts of the error windows
 REFERENCE = {"integrator": "euler", "disp_max": 1e-3 / 32, "solver_tol": 1e-10}
 ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 3.1e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 6.3e-5, tol 1e-10 (convergence check)", {"integrator": "euler", "disp_max": 1e-3 / 16,
                                                                  "solver_tol": 1e-10}),
-    ("**defaults** (implicit_springs, disp_max 1e-3, tol 1e-6)", {}),
+    ("**defaults** (implicit_springs, theta 0.6, disp_max 1e-3, tol 1e-3)", {}),
     ("implicit_springs, disp_max 5e-4", {"disp_max": 5e-4}),
+    ("implicit_springs, disp_max 1.25e-3", {"disp_max": 1.25e-3}),
+    ("implicit_springs, disp_max 1.5e-3", {"disp_max": 1.5e-3}),
     ("implicit_springs, disp_max 2e-3", {"disp_max": 2e-3}),
-    ("implicit_springs, tol 1e-4", {"solver_tol": 1e-4}),
-    ("implicit_springs, tol 1e-8", {"solver_tol": 1e-8}),
+    ("implicit_springs, theta 1 (backward Euler springs), tol 1e-6 (the previous default)",
+     {"spring_theta": 1.0, "solver_tol": 1e-6}),
+    ("implicit_springs, theta 0.5 (trapezoidal springs)", {"spring_theta": 0.5}),
+    ("implicit_springs, tol 1e-6", {"solver_tol": 1e-6}),
+    ("implicit_springs, tol 1e-2", {"solver_tol": 1e-2}),
     ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6", {"integrator": "euler"}),
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, disp_max 2.5e-4", {"integrator": "euler", "disp_max": 2.5e-4}),
 ]
+OTHER_SIGMA_ROWS = (0, 2, 4, 5, 7, 11)  # at sigma = 1 and 30: reference, defaults, larger steps, previous, Euler
 
 
 def _superlu_ms(sim) -> float:
@@ -138,12 +147,13 @@ def case_starts(directory: str, sigma: float, first: float, spacing: float, coun
 
 
 def case_error(starts: list[str], window: float, every: float, overrides: dict) -> dict:
-    """Per start: viscosity and z at every ``every`` over ``window`` strain, with steps and CPU seconds."""
-    from reference_sim import Simulation
+    """Per start: viscosity and z at every ``every`` over ``window`` strain, with steps and CPU seconds (2D or 3D
+    checkpoints)."""
+    from reference_sim.dimension import load_checkpoint
 
     runs = []
     for path in starts:
-        sim = Simulation.load_checkpoint(path)
+        sim = load_checkpoint(path)
         sim.params = sim.params.replace(**overrides)
         visc, z = [], []
         t = time.process_time()
@@ -346,26 +356,31 @@ def speed_table(speed: list[dict], baseline: str | None) -> list[str]:
     return lines
 
 
-def error_table(window: float, every: float, count: int, sigma: float, variants: list) -> list[str]:
-    """Speed against error at ``sigma``, deterministic windows from common states (see the module docstring)."""
+def error_table(window: float, every: float, count: int, sigma: float, variants: list,
+                starts: list[str] | None = None) -> list[str]:
+    """Speed against error at ``sigma``, deterministic windows from common states (see the module docstring);
+    ``starts``: checkpoints to start from instead of the 2D prefix (benchmarks/refsim_3d.py)."""
     import numpy as np
 
     with tempfile.TemporaryDirectory(prefix="refsim_err_") as tmp:
-        starts = run_case("starts", directory=tmp, sigma=sigma, first=1.0, spacing=0.1, count=count)["starts"]
+        if starts is None:
+            starts = run_case("starts", directory=tmp, sigma=sigma, first=1.0, spacing=SPACING,
+                              count=count)["starts"]
         results = [(label, run_case("error", starts=starts, window=window, every=every, overrides=over))
                    for label, over in variants]
     ref = results[0][1]["runs"]
-    lines = [f"| sigma = {sigma:g}: settings | steps/strain | CPU s/strain | mean viscosity deviation (per start) | "
-             "frame by frame | mean z deviation |", "|---|---|---|---|---|---|"]
+    lines = [f"| sigma = {sigma:g}: settings | steps/strain | CPU s/strain | mean viscosity deviation ± SE "
+             "(per start) | frame by frame | mean z deviation |", "|---|---|---|---|---|---|"]
     for label, res in results:
         runs = res["runs"]
         dv = [np.mean(r["viscosity"]) / np.mean(q["viscosity"]) - 1.0 for r, q in zip(runs, ref, strict=True)]
+        se = np.std(dv, ddof=1) / np.sqrt(len(dv)) if len(dv) > 1 else float("nan")
         frame = np.mean([np.abs(np.array(r["viscosity"]) / np.array(q["viscosity"]) - 1.0)
                          for r, q in zip(runs, ref, strict=True)])
         dz = [np.mean(r["z"]) / np.mean(q["z"]) - 1.0 for r, q in zip(runs, ref, strict=True)]
         strain = window * len(runs)
         lines.append(f"| {label} | {sum(r['steps'] for r in runs) / strain:.0f} | "
-                     f"{sum(r['seconds'] for r in runs) / strain:.1f} | {np.mean(dv):+.2%} "
+                     f"{sum(r['seconds'] for r in runs) / strain:.1f} | {np.mean(dv):+.2%} ± {se:.2%} "
                      f"({', '.join(f'{d:+.2%}' for d in dv)}) | {frame:.2%} | {np.mean(dz):+.2%} |")
     return lines
 
@@ -414,7 +429,8 @@ def main() -> None:
     lines = ["## reference_sim (numba LF-DEM, 2D)", "",
              f"Measured with `python benchmarks/refsim.py{flags}` on: {header}, {time.strftime('%Y-%m-%d')}.", "",
              "Stress control, phi = 0.76 (random configuration, seed 1), `lfdem` preset (lambda_D = 0.05, kn = 1e4, "
-             "disp_max = 1e-3, PCG tol 1e-6), one core. CPU seconds per strain of the step loop after a warm-up "
+             "disp_max = 1e-3; PCG tol 1e-3 under implicit springs, 1e-6 under Euler), one core. CPU seconds per "
+             "strain of the step loop after a warm-up "
              "strain (no outputs; the whole `cfntool simulate` process, outputs included, is timed against LF-DEM "
              "in [the side-by-side table](#lf-dem-side-by-side)); SuperLU = scipy factorisation + solve of the "
              "step's two right-hand sides at the same configuration (best of 5), the solve alone of a "
@@ -424,18 +440,20 @@ def main() -> None:
                 f"case by case, medians of {max(1, args.rounds)} run(s) each." if args.baseline else ""), ""]
     lines += speed_table(speed, args.baseline)
     if not args.speed_only:
-        window, every, count = (0.01, 0.002, 2) if q else (0.02, 0.002, 3)
+        window, every, count = (0.01, 0.002, 2) if q else (0.02, 0.002, 8)
         lines += ["", "Speed against error: N = 500, phi 0.76 (the LF-DEM-generated oracle configuration), "
-                  f"sigma = 10. A common prefix to strain 1 with the defaults; from {count} states 0.1 strain "
+                  f"sigma = 10. A common prefix to strain 1 with the defaults; from {count} states {SPACING:g} strain "
                   f"apart, windows of {window:g} strain with outputs every {every:g}. The windows are short enough "
                   "for trajectories to stay together, so the deviations from the reference are the discretisation "
-                  "error of each setting, not chaotic divergence (the convergence-check row shows the reference's "
-                  "own error). Deviations of the window means of viscosity and z (mean over the starts, each start "
-                  "in brackets), and the mean frame-by-frame |deviation| of the viscosity. At sigma = 1 and 30 "
-                  "only the defaults and LF-DEM's scheme.", ""]
+                  "error of each setting (the convergence-check row shows the reference's own error), except where "
+                  "a window holds a bifurcation (a contact that slides in one run and holds in the other; the "
+                  "deviation then jumps mid-window for every coarse setting alike, either way): hence the mean "
+                  "over the starts with its standard error. Deviations of the window means of viscosity and z "
+                  "(each start's viscosity deviation in brackets), and the mean frame-by-frame |deviation| of the "
+                  "viscosity. At sigma = 1 and 30 the defaults, the larger steps and LF-DEM's scheme.", ""]
         lines += error_table(window, every, count, 10.0, ERROR_VARIANTS)
         for sigma in (1.0, 30.0):
-            lines += ["", *error_table(window, every, count, sigma, [ERROR_VARIANTS[i] for i in (0, 2, 7)])]
+            lines += ["", *error_table(window, every, count, sigma, [ERROR_VARIANTS[i] for i in OTHER_SIGMA_ROWS])]
     text = "\n".join(lines) + "\n"
     print(text)
     out = args.out or (None if args.speed_only else str(ROOT / "docs" / "performance_refsim.md"))

@@ -153,9 +153,10 @@ class SimSpec:
                 f"--set {', '.join(unknown)}: " + ("set by --stress, --rate and --phi; " if given else "unknown; ")
                 + f"the keys --set takes are: {', '.join(settable)}"
             )
-        defaults = {f.name: f.default for f in dataclasses.fields(Params)}
+        fields = {f.name: f for f in dataclasses.fields(Params)}
+        defaults = {name: f.default for name, f in fields.items()}
         for key, value in self.overrides.items():
-            numeric = isinstance(defaults[key], (int, float)) and not isinstance(defaults[key], bool)
+            numeric = str(fields[key].type).split(" | ")[0] in ("float", "int")  # "float | None": number or unset
             if numeric and (isinstance(value, bool) or not isinstance(value, (int, float))):
                 raise UsageError(f"--set {key} takes a number (default {defaults[key]!r}), got {value!r}")
         control, target = ("stress", self.stress) if self.stress is not None else ("rate", self.rate)

@@ -32,14 +32,14 @@ class Params:
     sd_coeff: float = 1.0  # one-body drag multiplier
     disp_max: float = 1e-3  # maximal displacement per step, units of a
     integrator: str = "implicit_springs"  # implicit_springs (contact springs at the step's end) | euler (LF-DEM's)
-    spring_theta: float = 1.0  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
+    spring_theta: float = 0.6  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
     dt_growth: float = 1.5  # implicit_springs: a step is at most this factor longer than the previous one
     kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
     kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress
     kn_min: float = 100.0  # lower bound of kn in the proportional and adaptive modes
     overlap_normal_target: float = 0.04  # adaptive mode: keep max normal overlap below this (units of a)
     overlap_tangential_target: float = 0.02  # adaptive mode: keep max tangential stretch below this
-    solver_tol: float = 1e-6  # PCG: ||R q - F|| <= solver_tol * ||F|| for every right-hand side
+    solver_tol: float | None = None  # PCG: ||R q - F|| <= tol ||F|| for each right-hand side; None: pcg_tol
     solver_max_iter: int = 200  # PCG iterations before a fresh factorisation is forced
     refactor_iter: int = 12  # always refactorise the preconditioner after a solve needing more iterations
     factor_cost: float = 24.0  # a factorisation costs about this many PCG iterations (refactorisation rule)
@@ -65,7 +65,9 @@ class Params:
             raise ValueError("kn_mode='proportional' needs stress control (kn = kn_per_stress * target stress)")
         if not 0.0 < self.lub_max_gap < 1.0:
             raise ValueError("lub_max_gap must lie in (0, 1) (tangential lubrication model)")
-        for name in ("lub_reduce_parameter", "repulsive_length", "kn", "disp_max", "solver_tol", "sd_coeff"):
+        if self.solver_tol is not None and not self.solver_tol > 0.0:
+            raise ValueError("solver_tol must be > 0")
+        for name in ("lub_reduce_parameter", "repulsive_length", "kn", "disp_max", "sd_coeff"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
         if self.control == "rate" and not self.target > 0.0:
@@ -77,6 +79,15 @@ class Params:
     def mu_d(self) -> float:
         """Dynamic friction coefficient."""
         return self.mu if self.mu_dynamic is None else self.mu_dynamic
+
+    @property
+    def pcg_tol(self) -> float:
+        """The PCG tolerance in force: ``solver_tol``, else 1e-3 under implicit springs (as accurate as 1e-6 in
+        the speed-against-error table, 35 % less CPU) and 1e-6 under Euler, whose period-2 oscillation of the
+        contact springs amplifies solve errors (at 1e-3 the shear rate of oracle row e/s1 moves by 6 %)."""
+        if self.solver_tol is not None:
+            return self.solver_tol
+        return 1e-3 if self.integrator == "implicit_springs" else 1e-6
 
     @property
     def kn_initial(self) -> float:

@@ -228,7 +228,7 @@ class Simulation:
         prm[itg.P_GAP], prm[itg.P_DELTA], prm[itg.P_LAM] = p.lub_max_gap, p.lub_reduce_parameter, p.repulsive_length
         prm[itg.P_KN], prm[itg.P_KT], prm[itg.P_MUS], prm[itg.P_MUD] = self.kn, self.kt, p.mu, p.mu_d
         prm[itg.P_TC], prm[itg.P_SD], prm[itg.P_DISP] = p.contact_relaxation_time, p.sd_coeff, p.disp_max
-        prm[itg.P_TARGET], prm[itg.P_TOL], prm[itg.P_SKIN] = p.target, p.solver_tol, p.skin
+        prm[itg.P_TARGET], prm[itg.P_TOL], prm[itg.P_SKIN] = p.target, p.pcg_tol, p.skin
         prm[itg.P_RLIST], prm[itg.P_MAXOV] = self._rlist, p.max_overlap
         prm[itg.P_JAM] = -math.inf if p.jam_rate is None else p.jam_rate
         prm[itg.P_STALL], prm[itg.P_AREA] = p.stall_strain_per_step, self.lx * self.ly
@@ -272,7 +272,7 @@ class Simulation:
         messages = {itg.ST_NONFINITE: ("non-finite velocity, shear rate or time step", "velocity"),
                     itg.ST_OVERLAP: (f"overlap {self.sv[itg.V_OVERLAP]:.4g} a exceeds max_overlap "
                                      f"{self.params.max_overlap}", "overlap"),
-                    itg.ST_SOLVER: (f"PCG did not reach tolerance {self.params.solver_tol:g} in "
+                    itg.ST_SOLVER: (f"PCG did not reach tolerance {self.params.pcg_tol:g} in "
                                     f"{self.params.solver_max_iter} iterations even after refactorising",
                                     "solver"),
                     itg.ST_NOTSPD: ("resistance matrix not positive definite", "factorisation")}
@@ -326,7 +326,7 @@ class Simulation:
         for ga, gb in ((G_HYDRO, G_DASH), (G_REP, G_CONT)):  # two lanes per solve, permuted
             b = np.concatenate([fl[ga].reshape(n, 3)[c.perm], fl[gb].reshape(n, 3)[c.perm]], axis=1)
             x = np.zeros((n, 6))
-            k = c.solve(b, x, 2, min(1e-12, p.solver_tol), 100)
+            k = c.solve(b, x, 2, min(1e-12, p.pcg_tol), 100)
             if k < 0:
                 raise SimulationError("PCG failed on a fresh factorisation", self.strain, self.step, "solver")
             its = max(its, k)

@@ -231,7 +231,7 @@ class Simulation3D:
                 self._factor_cost = max(p.factor_cost, factor_cost_estimate(self.chol))
                 c["factorizations"] += 1
                 c["since_factor"] = c["iterations_since_factor"] = 0
-            its = self.chol.solve(bw, xw, nlanes, p.solver_tol, p.solver_max_iter)
+            its = self.chol.solve(bw, xw, nlanes, p.pcg_tol, p.solver_max_iter)
             c["solves"] += 1
             if its >= 0:
                 c["last_iterations"] = its
@@ -243,7 +243,7 @@ class Simulation3D:
                     self._refactor = True
                 return
             self._refactor = True
-        raise SimulationError(f"PCG did not reach tolerance {p.solver_tol:g} in {p.solver_max_iter} iterations "
+        raise SimulationError(f"PCG did not reach tolerance {p.pcg_tol:g} in {p.solver_max_iter} iterations "
                               "even after refactorising", self.strain, self.step, "solver")
 
     def _advance(self, strain_stop: float, prm: np.ndarray, iprm: np.ndarray) -> int:
@@ -304,7 +304,7 @@ class Simulation3D:
         for ga, gb in ((G_HYDRO, G_DASH), (G_REP, G_CONT)):  # two lanes per solve, permuted node order
             b = np.concatenate([fl[ga].reshape(2 * n, 3)[c.perm], fl[gb].reshape(2 * n, 3)[c.perm]], axis=1)
             x = np.zeros((2 * n, 6))
-            k = c.solve(b, x, 2, min(1e-12, p.solver_tol), 200)
+            k = c.solve(b, x, 2, min(1e-12, p.pcg_tol), 200)
             if k < 0:
                 raise SimulationError("PCG failed on a fresh factorisation", self.strain, self.step, "solver")
             its = max(its, k)

@@ -73,7 +73,7 @@ def test_two_sphere_relative_approach_speed():
 
 
 def _solve_coefficients(sim) -> np.ndarray:
-    """The pair coefficients the next step solves with: ``pc``, plus dt K under implicit springs."""
+    """The pair coefficients the next step solves with: ``pc``, plus theta dt K under implicit springs."""
     from reference_sim import integrator as itg
     from reference_sim.forces import implicit_springs
 
@@ -81,7 +81,8 @@ def _solve_coefficients(sim) -> np.ndarray:
     if sim.params.integrator == "euler" or dt == 0.0:
         return sim.pc
     out = np.empty_like(sim.pc)
-    implicit_springs(sim.radii, sim.pi, sim.pj, sim.state, sim.mode, sim.pc, sim.kn, sim.kt, dt, out)
+    implicit_springs(sim.radii, sim.pi, sim.pj, sim.state, sim.mode, sim.pc, sim.kn, sim.kt,
+                     sim.params.spring_theta * dt, out)
     return out
 
 

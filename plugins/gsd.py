@@ -11,9 +11,11 @@ the corner as origin.
 Contacts are bonds of types ``frictionless``, ``nonsliding``, ``sliding`` (the contact state),
 or of the one type ``contact`` when their states are unknown (contacts from geometry...);
 forces, when known, are ``log/bonds/force_normal`` (M,) and ``log/bonds/force_tangential`` (M, d).
-Bonds of other types are not contacts (the frame then has none). The HOOMD schema stores
-positions, velocities and diameters in single precision: a round trip keeps them to float32
-accuracy, and everything else (ids, types, contacts, forces, box, step, time, strain) exactly.
+Bonds of other types are not contacts (the frame then has none). Per-particle and per-contact
+properties and the observables are typed arrays in ``log/`` chunks (:mod:`._gsdlog`). The HOOMD
+schema stores positions, velocities and diameters in single precision: a round trip keeps them to
+float32 accuracy, and everything else (ids, types, contacts, forces, properties, observables, box,
+step, time, strain) exactly.
 
 ``gsd`` is imported inside the functions that need it (plugins must import fast).
 """
@@ -21,14 +23,15 @@ accuracy, and everything else (ids, types, contacts, forces, box, step, time, st
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cfntool import Box, Contacts, ContactState, Frame, FrameError, ReaderSpec, Trajectory, WriterSpec, hookimpl
+from cfntool.atomic import atomic_path
+
+from ._gsdlog import LogNames, add_to_first_frame, frame_log, read_fields, write_fields
 
 BOND_TYPES = ["frictionless", "nonsliding", "sliding"]
 #: the one bond type of contacts whose states are unknown
@@ -113,7 +116,7 @@ class GSDTrajectory(Trajectory):
         snap = self._handle()[index]
         where = f"{self.path} (frame {index})"
         d = int(snap.configuration.dimensions)
-        log = snap.log
+        log, fields = frame_log(snap.log, where)
         box, h, centre = read_box(snap.configuration.box, d, log, where)
         pos = np.asarray(snap.particles.position, dtype=np.float64)
         image = np.asarray(snap.particles.image, dtype=np.float64)
@@ -132,43 +135,46 @@ class GSDTrajectory(Trajectory):
         vel = np.asarray(snap.particles.velocity, dtype=np.float64)[:, :d]
         forces = np.asarray(log["particles/cfntool_force"], dtype=np.float64) if "particles/cfntool_force" in log \
             else None
-        scalar = {k[len("cfntool/obs/"):]: float(np.asarray(v).ravel()[0]) for k, v in log.items()
-                  if k.startswith("cfntool/obs/")}
+        observables = read_fields(log, fields, "observables", None, where)
+        if observables is None:  # no description (older cfntool): the scalars
+            observables = {k[len("cfntool/obs/"):]: float(np.asarray(v).ravel()[0]) for k, v in log.items()
+                           if k.startswith("cfntool/obs/")}
 
         def number(key: str) -> float:
             return float(np.asarray(log[key]).ravel()[0]) if key in log else float("nan")
 
         return Frame(positions=pos[:, :d], radii=radii, box=box, ids=ids, types=types,
                      velocities=vel if np.any(vel) else None, forces=forces,
-                     contacts=self._contacts(snap, d, where), time=number("cfntool/time"),
-                     step=int(snap.configuration.step), strain=number("cfntool/strain"), observables=scalar,
-                     source=where)
+                     contacts=self._contacts(snap, log, fields, d, where), time=number("cfntool/time"),
+                     step=int(snap.configuration.step), strain=number("cfntool/strain"), observables=observables,
+                     properties=read_fields(log, fields, "particles", n, where) or {}, source=where)
 
     @staticmethod
-    def _contacts(snap: Any, d: int, where: str) -> Contacts | None:
+    def _contacts(snap: Any, log: Mapping[str, Any], fields: dict[str, Any] | None, d: int,
+                  where: str) -> Contacts | None:
+        if fields is not None and fields["contacts"] is None:  # bonds of earlier frames that gsd repeats
+            return None
         bonds = snap.bonds
         names = [t.lower() for t in bonds.types]
         known = names != [UNKNOWN_BOND]
         if not names or (known and any(t not in _STATE_OF for t in names)):
             return None
         group = np.asarray(bonds.group, dtype=np.int64).reshape(-1, 2)
-        lo, hi = group.min(axis=1), group.max(axis=1)
-        order = np.lexsort((hi, lo))
-        pairs = np.stack([lo, hi], axis=1)[order]
+        pairs = np.sort(group, axis=1)  # in the bonds' order, which is the written contacts'
         state = None
         if known:
             codes = np.array([_STATE_OF[t] for t in names], dtype=np.int8)
-            state = (codes[np.asarray(bonds.typeid, dtype=np.int64)] if group.shape[0] else np.zeros(0, np.int8))[order]
+            state = codes[np.asarray(bonds.typeid, dtype=np.int64)] if group.shape[0] else np.zeros(0, np.int8)
         why = f"bonds of type {UNKNOWN_BOND!r} have no friction states"
-        fn = snap.log.get("bonds/force_normal")
-        ft = snap.log.get("bonds/force_tangential")
+        properties = read_fields(log, fields, "contacts", len(group), where) or {}
+        fn = log.get("bonds/force_normal")
+        ft = log.get("bonds/force_tangential")
         if fn is None:
-            return Contacts(pairs, state, dimension=d, source=where, why_unknown=why)
-        fn = np.asarray(fn, dtype=np.float64).reshape(-1)[order]
-        ft = np.zeros((fn.size, d)) if ft is None else np.asarray(ft, dtype=np.float64).reshape(fn.size, -1)[order]
-        flip = (group[:, 0] > group[:, 1])[order]
-        ft[flip] *= -1.0  # stored on the bond's first particle
-        return Contacts(pairs, state, fn, ft, dimension=d, source=where, why_unknown=why)
+            return Contacts(pairs, state, properties=properties, dimension=d, source=where, why_unknown=why)
+        fn = np.array(fn, dtype=np.float64).reshape(-1)
+        ft = np.zeros((fn.size, d)) if ft is None or not fn.size else np.array(ft, np.float64).reshape(fn.size, -1)
+        ft[group[:, 0] > group[:, 1]] *= -1.0  # stored on the bond's first particle
+        return Contacts(pairs, state, fn, ft, properties, dimension=d, source=where, why_unknown=why)
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
@@ -191,7 +197,8 @@ def open_gsd(path: str, **_: Any) -> GSDTrajectory:
 
 
 # -- writing ----------------------------------------------------------------------------------
-def _snapshot(frame: Frame, metadata: Mapping[str, Any]) -> Any:
+def _snapshot(frame: Frame, metadata: Mapping[str, Any], where: str) -> Any:
+    """The GSD frame of ``frame``; ``where`` (file, frame) starts the OutputError of an array GSD cannot hold."""
     import gsd.hoomd
 
     d = frame.dimension
@@ -215,10 +222,10 @@ def _snapshot(frame: Frame, metadata: Mapping[str, Any]) -> Any:
     types, typeid = np.unique(frame.types, return_inverse=True)
     snap.particles.types = [str(int(t)) for t in types] or ["0"]
     snap.particles.typeid = typeid.astype(np.uint32)
+    vel = np.zeros((frame.n, 3))  # zeros when there are none (gsd's readers would give frame 0's)
     if frame.velocities is not None:
-        vel = np.zeros((frame.n, 3))
         vel[:, :d] = frame.velocities
-        snap.particles.velocity = vel.astype(np.float32)
+    snap.particles.velocity = vel.astype(np.float32)
     log: dict[str, Any] = {
         "particles/cfntool_id": frame.ids.astype(np.int64),
         "particles/cfntool_radius": frame.radii.astype(np.float64),
@@ -233,9 +240,6 @@ def _snapshot(frame: Frame, metadata: Mapping[str, Any]) -> Any:
     mu = metadata.get("mu")
     if isinstance(mu, (int, float)) and np.isfinite(mu):
         log["cfntool/mu"] = np.array([float(mu)])
-    for key, value in frame.observables.items():
-        if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
-            log[f"cfntool/obs/{key}"] = np.array([float(value)])
     c = frame.contacts
     if c is not None:
         snap.bonds.N = len(c)
@@ -245,27 +249,28 @@ def _snapshot(frame: Frame, metadata: Mapping[str, Any]) -> Any:
         if c.has_forces:
             log["bonds/force_normal"] = c.normal_force.astype(np.float64)
             log["bonds/force_tangential"] = c.tangential_force.astype(np.float64)
+    write_fields(log, {"particles": frame.properties, "contacts": None if c is None else c.properties,
+                       "observables": frame.observables}, where)
     snap.log = log
     return snap
 
 
 def write_gsd(frames: Iterable[Frame], path: str | os.PathLike, metadata: Mapping[str, Any] | None = None,
               **_: Any) -> None:
-    """Write frames (streamed, one in memory) to a GSD file atomically (temp file, then rename)."""
+    """Write frames (streamed, one in memory) to a GSD file atomically (temp file, then rename). Every
+    frame gets every log name (:class:`._gsdlog.LogNames`): names first met after frame 0 are added to
+    it at the end, by a second pass over the file."""
     import gsd.hoomd
 
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=target.parent if str(target.parent) else ".", prefix=f".{target.name}.",
-                               suffix=".tmp")
-    os.close(fd)
-    try:
+    names = LogNames()
+    with atomic_path(path) as tmp:
         with gsd.hoomd.open(tmp, "w") as f:
-            for frame in frames:
-                f.append(_snapshot(frame, metadata or {}))
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+            for k, frame in enumerate(frames):
+                snap = _snapshot(frame, metadata or {}, f"{path}: frame {k}")
+                names.complete(snap.log)
+                f.append(snap)
+        if names.late():
+            add_to_first_frame(tmp, names.late())
 
 
 @hookimpl

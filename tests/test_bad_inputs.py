@@ -100,6 +100,9 @@ def files(tmp_path_factory) -> dict[str, str]:
         h5.create_group("h5md").attrs["version"] = np.array([1, 1])
         h5.create_group("particles/all/box").attrs["dimension"] = 2
     f["nopos_h5md"] = str(d / "nopos.h5md")
+    header = 'Lattice="10 0 0 0 10 0 0 0 10" Properties=species:S:1:pos:R:3:radius:R:1:q:R:{} pbc="T T T"'
+    (d / "q.xyz").write_text(f"1\n{header.format(3)}\nA 1 1 1 0.5 1 2 3\n1\n{header.format(2)}\nA 1 1 1 0.5 1 2\n")
+    f["xyz_q_changes"] = str(d / "q.xyz")  # a per-particle property of 3 components, then 2
     (d / "data.weird").write_text("nothing a reader knows\n")
     f["weird"] = str(d / "data.weird")
     (d / "afile").write_text("x\n")
@@ -399,6 +402,8 @@ CASES = [
     C("h5md-truncated", "analyze {cut_h5md}", INPUT, ("{cut_h5md}",)),
     C("h5md-plain-hdf5", "info {plain_h5}", INPUT, ("{plain_h5}", "not an H5MD file")),
     C("h5md-no-positions", "info {nopos_h5md}", INPUT, ("{nopos_h5md}", "position")),
+    C("h5md-out-property-changes", "convert {xyz_q_changes} out.h5md", INPUT,
+      ("out.h5md: frame 1: per-particle property 'q' has shape (N, 2)", "earlier frames had (N, 3)")),
     # GSD
     C("gsd-junk", "info {junk_gsd}", INPUT, ("{junk_gsd}",)),
     C("gsd-truncated", "analyze {cut_gsd}", INPUT, ("{cut_gsd}",)),

@@ -16,7 +16,8 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cfntool import Box, Contacts, Frame, FrameError, InputError
+from cfntool import Box, Contacts, Frame, FrameError, InputError, OutputError
+from cfntool.atomic import partial_path
 from cfntool.cli import cli
 from cfntool_plugins.extxyz import open_extxyz
 from cfntool_plugins.h5md import H5MDTrajectory, H5MDWriter, write_h5md
@@ -331,6 +332,20 @@ def assert_same_contact_properties(back: Contacts, source: Contacts) -> None:
         assert np.array_equal(read, value), name
 
 
+def refused(frames: list[Frame], path: Path, error: type[Exception], message: str) -> list[Frame]:
+    """Frames of which one is refused with ``error`` matching ``message``: write_h5md leaves no file at all,
+    and a resumable writer (an H5MDWriter closed by the error) no file under the name; the frames its partial
+    file holds, the ones before the refused frame, are returned."""
+    with pytest.raises(error, match=message):
+        write_h5md(frames, path)
+    assert not path.exists() and not partial_path(path).exists()
+    with pytest.raises(error, match=message), H5MDWriter(path) as writer:
+        for frame in frames:
+            writer.write(frame)
+    assert not path.exists()
+    return list(H5MDTrajectory(partial_path(path)))
+
+
 def test_converted_lfdem_run_keeps_every_contact_property(tmp_path):
     """Every int_ column cfntool has no slot for comes back from the H5MD file in every frame: equal to the
     LF-DEM reader's arrays, and to the numbers of the int_ file (the 2D normal is LF-DEM's x and z)."""
@@ -446,11 +461,12 @@ def test_file_without_contact_property_elements_reads_as_before(tmp_path):
      r"contacts had \['code', 'gap', 'label', 'normal', 'stress'\]"),
     (lambda p: {k: v for k, v in p.items() if k != "gap"}, r"frame 1 has contact properties \['code', 'label', "),
     (lambda p: p | {"normal": p["normal"][:, :2]},
-     r"frame 1: contact property 'normal' has shape \(M, 2\) and dtype float64; earlier frames had \(M, 3\)"),
+     r"frame 1: contact property 'normal' has shape \(M, 2\) and dtype float64; earlier frames with contacts had "
+     r"\(M, 3\)"),
     (lambda p: p | {"gap": p["gap"][:, None]}, r"contact property 'gap' has shape \(M, 1\) and dtype float64; "
-                                                r"earlier frames had \(M,\) and float64"),
+                                                r"earlier frames with contacts had \(M,\) and float64"),
     (lambda p: p | {"code": p["code"] + 0.5}, r"contact property 'code' has shape \(M, 2\) and dtype float64; "
-                                               r"earlier frames had \(M, 2\) and int64"),
+                                               r"earlier frames with contacts had \(M, 2\) and int64"),
     (lambda p: p | {"label": np.arange(len(p["gap"]))}, r"contact property 'label' has shape \(M,\) and dtype int64"),
     (lambda p: p | {"gap": p["gap"].astype(object)}, r"contact property 'gap' has dtype object; expected numbers "
                                                       r"or text"),
@@ -459,31 +475,27 @@ def test_file_without_contact_property_elements_reads_as_before(tmp_path):
 ])
 def test_contact_properties_that_change_between_frames_are_an_error(tmp_path, change, message):
     """Each property is one element holding it in every frame with contacts: a frame that adds or lacks one,
-    or changes its shape or its dtype to one the element cannot hold, is a FrameError naming it."""
+    or changes its shape or its dtype to one the element cannot hold, is an OutputError naming it."""
     rng = np.random.default_rng(1)
     first, second = contact_frame(rng, 4, np.arange(6)), contact_frame(rng, 3, np.arange(6), step=1)
     c = second.contacts
     second = replace(second, contacts=Contacts(c.pairs, c.state, c.normal_force, c.tangential_force,
                                                change(c.properties), dimension=3))
-    with pytest.raises(FrameError, match=r"bad.h5md: frame 1.*" + message if "frame 1" not in message else message):
-        write_h5md([first, second], tmp_path / "bad.h5md")
-    assert not (tmp_path / "bad.h5md").exists()
-    kept = H5MDTrajectory(tmp_path / "bad.h5md.partial")  # the frames before the refused one
+    kept = refused([first, second], tmp_path / "bad.h5md", OutputError,
+                   r"bad.h5md: frame 1.*" + message if "frame 1" not in message else message)
     assert len(kept) == 1 and kept[0].contacts == first.contacts
 
 
-@pytest.mark.parametrize(("change", "message"), [
-    ({"properties": {"omega": np.zeros(6)}}, r"frame 1 has per-particle arrays \['cfntool_omega'\]; earlier frames "
-                                             r"had \[\]"),
-    ({"observables": {"phase": "solid"}}, r"observable 'phase' of frame 1 is not numeric"),
+@pytest.mark.parametrize(("change", "error", "message"), [
+    ({"properties": {"omega": np.zeros(6)}}, OutputError, r"frame 1 has per-particle properties \['omega'\]; "
+                                                          r"earlier frames had \[\]"),
+    ({"observables": {"phase": "solid"}}, FrameError, r"observable 'phase' of frame 1 is not numeric"),
 ])
-def test_frame_refused_part_way_leaves_the_earlier_frames(tmp_path, change, message):
-    """A frame refused after some of its rows were buffered: the error is the refusal, and the partial
-    file holds the frames before it."""
+def test_frame_refused_part_way_leaves_the_earlier_frames(tmp_path, change, error, message):
+    """A frame refused after some of its rows were buffered: the error is the refusal, and a resumable
+    writer's partial file holds the frames before it."""
     first = contact_frame(np.random.default_rng(0), 4, np.arange(6))
-    with pytest.raises(FrameError, match=message):
-        write_h5md([first, replace(first, step=1, **change)], tmp_path / "bad.h5md")
-    kept = H5MDTrajectory(tmp_path / "bad.h5md.partial")
+    kept = refused([first, replace(first, step=1, **change)], tmp_path / "bad.h5md", error, message)
     assert len(kept) == 1 and kept[0] == first
 
 
@@ -510,7 +522,7 @@ def test_resumed_file_keeps_its_contact_properties(tmp_path):
         writer.write(frames[1])
         raise RuntimeError("killed")
     bare = contact_frame(rng, 2, np.arange(6), properties=False, step=2)
-    with pytest.raises(FrameError, match=r"run.h5md: frame 2 has contact properties \[\]; earlier frames with "
+    with pytest.raises(OutputError, match=r"run.h5md: frame 2 has contact properties \[\]; earlier frames with "
                                          r"contacts had \['code', 'gap', 'label', 'normal', 'stress'\]"):
         H5MDWriter(path, resume=True, resume_frames=2).write(bare)
     with H5MDWriter(path, resume=True, resume_frames=2) as writer:
@@ -531,3 +543,126 @@ def test_contact_property_without_a_row_per_tuple_is_an_error(tmp_path):
                                          r"in this frame; expected one row per tuple of /connectivity/contacts "
                                          r"\(4, ...\)"):
         H5MDTrajectory(path)[0]
+
+
+# -- per-particle properties ------------------------------------------------------------------------
+def particle_frame(properties: dict, step: int = 0) -> Frame:
+    """Four particles in a 2D box with these per-particle properties."""
+    return Frame(positions=[[0.5, 0.5], [1.5, 0.5], [2.5, 0.5], [3.5, 0.5]], radii=np.full(4, 0.5),
+                 box=Box([5.0, 5.0]), step=step, properties=properties)
+
+
+FIRST = {"omega": np.array([[1.0, 2.0, 3.0]] * 4), "image": np.arange(4), "tag": np.array(["a", "b", "c", "d"])}
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"omega": np.ones((4, 2))}, r"per-particle property 'omega' has shape \(N, 2\) and dtype float64; earlier "
+                                 r"frames had \(N, 3\) and float64"),
+    ({"omega": np.ones((4, 3, 1))}, r"'omega' has shape \(N, 3, 1\) and dtype float64; earlier frames had \(N, 3\)"),
+    ({"image": np.arange(4) + 0.5}, r"'image' has shape \(N,\) and dtype float64; earlier frames had \(N,\) and "
+                                    r"int64"),
+    ({"image": np.array(["1", "2", "3", "4"])}, r"'image' has shape \(N,\) and dtype <U1; earlier frames had "
+                                                r"\(N,\) and int64"),
+    ({"tag": np.arange(4)}, r"'tag' has shape \(N,\) and dtype int64; earlier frames had \(N,\) and <U1"),
+    ({"extra": np.zeros(4)}, r"has per-particle properties \['extra', 'image', 'omega', 'tag'\]; earlier frames had "
+                             r"\['image', 'omega', 'tag'\] \(an H5MD element holds one property in every frame\)"),
+    ({"omega": None}, r"has per-particle properties \['image', 'tag'\]; earlier frames had \['image', 'omega', "),
+    ({"image": np.ones(4, complex)}, r"per-particle property 'image' has dtype complex128; expected numbers or text"),
+    ({"a/b": np.zeros(4)}, r"per-particle property 'a/b' has a '/', which cannot be in the name of an H5MD element"),
+])
+def test_per_particle_property_that_changes_between_frames_is_an_error(tmp_path, change, message):
+    """Each per-particle property is one element: a frame whose property has another row shape, or a dtype
+    the element cannot hold, or that adds or lacks one, is an OutputError naming the file, frame, property
+    and what earlier frames had; no file is left under its name (nor any, by write_h5md), and a resumable
+    writer's partial file holds the frames before (nothing of the refused one)."""
+    properties = {k: v for k, v in (FIRST | change).items() if v is not None}
+    first = particle_frame(FIRST)
+    kept = refused([first, particle_frame(properties, step=1), particle_frame(FIRST, step=2)], tmp_path / "bad.h5md",
+                   OutputError, r"bad.h5md: frame 1\b.*" + message)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.h5md.partial"]
+    assert len(kept) == 1 and kept[0] == first
+    assert {k: v.tolist() for k, v in kept[0].properties.items()} == {k: v.tolist() for k, v in FIRST.items()}
+
+
+def test_a_later_per_particle_dtype_that_casts_safely_is_stored(tmp_path):
+    """int32 values into the int64 element of frame 0, integers into a float one, longer text: read as the
+    element's dtype, with the values given."""
+    second = {"omega": np.arange(12, dtype=np.int16).reshape(4, 3), "image": np.arange(4, dtype=np.int32) - 9,
+              "tag": np.array(["longer", "", "é", "d"])}
+    write_h5md([particle_frame(FIRST), particle_frame(second, step=1)], tmp_path / "t.h5md")
+    back = H5MDTrajectory(tmp_path / "t.h5md")[1].properties
+    assert back["omega"].dtype == np.float64 and back["omega"].tolist() == second["omega"].tolist()
+    assert back["image"].dtype == np.int64 and back["image"].tolist() == [-9, -8, -7, -6]
+    assert back["tag"].tolist() == ["longer", "", "é", "d"]
+
+
+def test_resumed_file_keeps_its_per_particle_properties(tmp_path):
+    """A restarted run's next frames are held to the properties of the partial file it appends to."""
+    path = tmp_path / "run.h5md"
+    with pytest.raises(RuntimeError), H5MDWriter(path) as writer:
+        writer.write(particle_frame(FIRST))
+        raise RuntimeError("killed")
+    with pytest.raises(OutputError, match=r"run.h5md: frame 1: per-particle property 'omega' has shape \(N, 2\)"):
+        H5MDWriter(path, resume=True).write(particle_frame(FIRST | {"omega": np.ones((4, 2))}, step=1))
+    with H5MDWriter(path, resume=True, resume_frames=1) as writer:
+        writer.write(particle_frame(FIRST | {"omega": np.zeros((4, 3))}, step=1))
+    back = list(H5MDTrajectory(path))
+    assert [f.properties["omega"].tolist() for f in back] == [FIRST["omega"].tolist(), np.zeros((4, 3)).tolist()]
+
+
+PROPERTY_DTYPES = [np.float64, np.float32, np.int64, np.int16, np.uint8, np.bool_, np.str_]
+
+
+def property_values(rng: np.random.Generator, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+    if dtype is np.str_:
+        return np.array([f"s{v}" for v in rng.integers(0, 99, shape).ravel()]).reshape(shape)
+    return (rng.normal(size=shape) * 20).astype(dtype)
+
+
+@settings(max_examples=30, deadline=None)
+@given(shapes=st.lists(st.lists(st.integers(1, 3), max_size=2), min_size=2, max_size=2),
+       dtypes=st.lists(st.sampled_from(range(len(PROPERTY_DTYPES))), min_size=2, max_size=2),
+       kind=st.sampled_from(["particle", "contact"]), seed=st.integers(0, 2**32 - 1))
+def test_property_shapes_and_dtypes_across_frames(tmp_path_factory, shapes, dtypes, kind, seed):
+    """A property in two frames with any row shapes and dtypes: the file is written exactly when the shapes are
+    equal and the second dtype is text like the first or a number numpy casts safely to it, and reads back
+    the values given; otherwise it is an OutputError for frame 1 and no file under the name."""
+    rng = np.random.default_rng(seed)
+    values = [property_values(rng, (4 if kind == "particle" else 3, *shape), PROPERTY_DTYPES[d])
+              for shape, d in zip(shapes, dtypes)]
+    first, second = (np.dtype(PROPERTY_DTYPES[d]) for d in dtypes)
+    text = first.kind == "U"
+    ok = shapes[0] == shapes[1] and (second.kind == "U" if text else second.kind != "U" and
+                                     np.can_cast(second, first))
+
+    def frame(value: np.ndarray, step: int) -> Frame:
+        if kind == "particle":
+            return particle_frame({"p": value}, step)
+        contacts = Contacts([[0, 1], [1, 2], [2, 3]], [1, 2, 3], np.ones(3), np.zeros((3, 2)), {"p": value})
+        return replace(particle_frame({}, step), contacts=contacts)
+
+    path = tmp_path_factory.mktemp("sig") / "t.h5md"
+    frames = [frame(values[0], 0), frame(values[1], 1)]
+    if not ok:
+        with pytest.raises(OutputError, match=rf"t.h5md: frame 1: {'per-particle' if kind == 'particle' else 'contact'}"
+                                              r" property 'p' has shape"):
+            write_h5md(frames, path)
+        assert list(path.parent.iterdir()) == []
+        return
+    write_h5md(frames, path)
+    for back, value in zip(H5MDTrajectory(path), values, strict=True):
+        read = (back.properties if kind == "particle" else back.contacts.properties)["p"]
+        assert read.dtype.kind == "U" if text else read.dtype == first
+        assert read.tolist() == value.tolist()
+
+
+def test_converting_a_file_whose_property_changes_leaves_nothing(tmp_path):
+    """On the command line: an Extended XYZ file whose per-particle property has 3 components, then 2, is
+    refused with one error line, and convert leaves no output file, partial or not."""
+    header = 'Lattice="10 0 0 0 10 0 0 0 10" Properties=species:S:1:pos:R:3:radius:R:1:q:R:{} pbc="T T T"'
+    source = tmp_path / "q.xyz"
+    source.write_text(f"1\n{header.format(3)}\nA 1 1 1 0.5 1 2 3\n1\n{header.format(2)}\nA 1 1 1 0.5 1 2\n")
+    result = CliRunner().invoke(cli, ["convert", str(source), str(tmp_path / "out.h5md")])
+    assert result.exit_code == 1
+    assert "out.h5md: frame 1: per-particle property 'q' has shape (N, 2)" in result.output
+    assert [p.name for p in tmp_path.iterdir()] == ["q.xyz"]

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from cfntool import Frame, FrameError
+from cfntool import Frame, FrameError, OutputError
 from cfntool.atomic import partial_path
 
 from .layout import (
@@ -34,8 +34,11 @@ from .layout import (
     indexing,
 )
 
-#: what a contact property must keep from frame to frame: the shape of one contact's value, and its dtype
+#: what a property must keep from frame to frame: the shape of one particle's or contact's value, and its dtype
 Signature = tuple[tuple[int, ...], np.dtype]
+#: per kind of property: its name in messages (one, several), the frames it is compared with, its rows' letter
+PROPERTY_KINDS = {"particle": ("per-particle property", "per-particle properties", "earlier frames", "N"),
+                  "contact": ("contact property", "contact properties", "earlier frames with contacts", "M")}
 
 
 def _compression() -> dict[str, Any]:
@@ -70,6 +73,7 @@ class H5MDWriter:
         self._block: dict[str, tuple[list[tuple[int, np.ndarray]], Any, Any]] = {}  # name -> (rows, dtype, fill)
         self._block_steps: list[tuple[int, float]] = []  # (step, time) of the buffered frames
         self._block_bytes = 0
+        self._particle_properties: dict[str, Signature] | None = None  # set by the first frame
         self._contact_properties: dict[str, Signature] | None = None  # set by the first frame with contacts
         if resume and self.tmp.exists():
             self.h5 = h5py.File(self.tmp, "a")
@@ -78,13 +82,12 @@ class H5MDWriter:
                 self.h5.close()
                 raise FrameError(f"{self.tmp}: its contacts are row indices (written by an older cfntool); "
                                  "cannot append particle ids to them: delete it to start again")
-            if resume_frames is not None:
-                if resume_frames > self.n_frames:
-                    raise FrameError(
-                        f"{self.tmp}: cannot resume at frame {resume_frames}; the partial file has {self.n_frames}"
-                    )
-                self._truncate(resume_frames)
-            self._contact_properties = self._stored_contact_properties()
+            if resume_frames is not None and resume_frames > self.n_frames:
+                raise FrameError(
+                    f"{self.tmp}: cannot resume at frame {resume_frames}; the partial file has {self.n_frames}"
+                )
+            self._truncate(self.n_frames if resume_frames is None else resume_frames)  # also reads what it holds
+            self._particle_properties, self._contact_properties = self._stored_properties()
             return
         self.h5 = h5py.File(self.tmp, "w")
         self.n_frames = self._flushed = 0
@@ -201,7 +204,6 @@ class H5MDWriter:
         self._put(f"{PARTICLES}/species", frame.types, frame, -1)
         self._put(f"{PARTICLES}/radius", frame.radii, frame, np.nan)
         optional = {"velocity": frame.velocities, "force": frame.forces}
-        optional |= {f"cfntool_{self._name(k, 'property')}": v for k, v in frame.properties.items()}
         present = sorted(k for k, v in optional.items() if v is not None)
         if self.n_frames and present != self._optional:
             raise FrameError(
@@ -210,8 +212,11 @@ class H5MDWriter:
             )
         self._optional = present
         for name in present:
-            value = np.asarray(optional[name])
-            self._put(f"{PARTICLES}/{name}", value, frame, _fill_for(value.dtype))
+            self._put(f"{PARTICLES}/{name}", optional[name], frame, np.nan)
+        properties = {k: np.asarray(v) for k, v in frame.properties.items()}
+        particle_properties = self._check_properties("particle", properties, self._particle_properties)
+        for name, value in properties.items():
+            self._put(f"{PARTICLES}/cfntool_{name}", value, frame, _fill_for(value.dtype))
         self._put("/observables/strain", np.float64(frame.strain), frame, np.nan)
         for name, value in frame.observables.items():
             if name == "strain":
@@ -220,8 +225,10 @@ class H5MDWriter:
             if arr.dtype.kind not in "biuf":
                 raise FrameError(f"{self.path}: observable {name!r} of frame {self.n_frames} is not numeric")
             self._put(f"/observables/{name}", arr, frame, _fill_for(arr.dtype))
+        contact_properties = self._contact_properties
         if frame.contacts is not None:
-            self._write_contacts(frame)
+            contact_properties = self._write_contacts(frame)
+        self._particle_properties, self._contact_properties = particle_properties, contact_properties
         self._block_steps.append((frame.step, frame.time))
         self.n_frames += 1
         if len(self._block_steps) >= BLOCK_FRAMES or self._block_bytes >= BLOCK_BYTES:
@@ -258,13 +265,15 @@ class H5MDWriter:
             group[key].resize((len(data),))
             group[key][...] = data
 
-    def _write_contacts(self, frame: Frame) -> None:
+    def _write_contacts(self, frame: Frame) -> dict[str, Signature] | None:
         """The contacts' pairs (as ids), forces, states and properties; unknown states are not written (the
         reader reads a frame without a row of them, or with only the fill value, as unknown), nor the
-        properties of a frame without contacts (its rows are fill rows, read as no contacts)."""
+        properties of a frame without contacts (its rows are fill rows, read as no contacts). Returns the
+        contact properties later frames are held to."""
         c = frame.contacts
+        signatures = self._contact_properties
         if len(c):
-            self._check_contact_properties({k: (v.shape[1:], v.dtype) for k, v in c.properties.items()})
+            signatures = self._check_properties("contact", c.properties, signatures)
         for suffix, (attr, fill) in CONTACT_FIELDS.items():
             value = getattr(c, attr)
             if value is None or (attr == "state" and not c.states_known):
@@ -277,45 +286,52 @@ class H5MDWriter:
         if len(c):
             for name, value in c.properties.items():
                 self._put(f"{CONTACT_PROPERTY}{name}", value, frame, _fill_for(value.dtype))
+        return signatures
 
-    def _check_contact_properties(self, found: dict[str, Signature]) -> None:
-        """The contact properties of a frame with contacts: numbers or text, and the names, value shapes
-        and dtypes of the first such frame (a later dtype must cast to it safely), else a FrameError."""
+    def _check_properties(self, kind: str, arrays: Mapping[str, np.ndarray],
+                          first: dict[str, Signature] | None) -> dict[str, Signature]:
+        """The ``kind`` properties (:data:`PROPERTY_KINDS`) of this frame: named without '/', numbers or text,
+        with the names, row shapes and dtypes of the first frame that had them (``first``; a later dtype must
+        cast to it safely), else an OutputError: each is one element, which holds it in every frame. Returns
+        the signatures later frames are held to."""
+        what, plural, earlier, rows = PROPERTY_KINDS[kind]
         where = f"{self.path}: frame {self.n_frames}"
+        found = {name: (value.shape[1:], value.dtype) for name, value in arrays.items()}
         for name, (_, dtype) in found.items():
-            self._name(name, "contact property")
+            if "/" in name:
+                raise OutputError(f"{where}: {what} {name!r} has a '/', which cannot be in the name of an H5MD "
+                                  "element")
             if dtype.kind not in "biufU":
-                raise FrameError(f"{where}: contact property {name!r} has dtype {dtype}; expected numbers or text")
-        first = self._contact_properties
+                raise OutputError(f"{where}: {what} {name!r} has dtype {dtype}; expected numbers or text")
         if first is None:
-            self._contact_properties = found
-            return
+            return found
         if sorted(found) != sorted(first):
-            raise FrameError(f"{where} has contact properties {sorted(found)}; earlier frames with contacts had "
-                             f"{sorted(first)} (an H5MD element holds one property in every frame)")
+            raise OutputError(f"{where} has {plural} {sorted(found)}; {earlier} had {sorted(first)} (an H5MD "
+                              "element holds one property in every frame)")
         for name, (shape, dtype) in found.items():
             shape0, dtype0 = first[name]
             text = dtype0.kind in "OU"  # text stored as HDF5 strings (objects when read from the file)
             if shape != shape0 or (dtype.kind == "U") != text or not (text or np.can_cast(dtype, dtype0)):
-                raise FrameError(f"{where}: contact property {name!r} has shape {_rows(shape)} and dtype {dtype}; "
-                                 f"earlier frames had {_rows(shape0)} and {dtype0}")
+                raise OutputError(f"{where}: {what} {name!r} has shape {_rows(rows, shape)} and dtype {dtype}; "
+                                  f"{earlier} had {_rows(rows, shape0)} and {dtype0}")
+        return first
 
-    def _stored_contact_properties(self) -> dict[str, Signature] | None:
-        """What :meth:`_check_contact_properties` holds a resumed file's next frames to: its contact
-        property elements; no properties when it has none but had contacts; None when it had no contacts."""
-        if not self.n_frames or CONTACTS not in self.h5:
-            return None
+    def _stored_properties(self) -> tuple[dict[str, Signature] | None, dict[str, Signature] | None]:
+        """What :meth:`_check_properties` holds a resumed file's next frames to: its per-particle and contact
+        property elements (None before the first frame, and for contacts, before the first frame with
+        contacts; no contact properties when it had contacts without them)."""
+        if not self.n_frames:
+            return None, None
+        particles = self.h5[PARTICLES]
+        prefix = "cfntool_"
+        particle = {k[len(prefix):]: (v["value"].shape[2:], v["value"].dtype) for k, v in particles.items()
+                    if k.startswith(prefix)}
+        if CONTACTS not in self.h5:
+            return particle, None
         stored = {k: self.h5[f"{CONTACT_PROPERTY}{k}/value"] for k in contact_property_names(self.h5)}
         if not stored and self.h5[f"{CONTACTS}/value"].shape[1] == 0:
-            return None
-        return {k: (v.shape[2:], v.dtype) for k, v in stored.items()}
-
-    def _name(self, name: str, what: str) -> str:
-        """``name`` if it can name an H5MD element (no '/', which would nest groups), else a FrameError."""
-        if "/" in name:
-            raise FrameError(f"{self.path}: frame {self.n_frames}: {what} {name!r} has a '/', which cannot be in "
-                             "the name of an H5MD element")
-        return name
+            return particle, None
+        return particle, {k: (v.shape[2:], v.dtype) for k, v in stored.items()}
 
     def _elements(self) -> list[str]:
         names: list[str] = []
@@ -336,8 +352,7 @@ class H5MDWriter:
         self.n_frames = self._flushed = n
         if n:
             self._n = int(self.h5[f"{PARTICLES}/position/value"].shape[1])
-            names = self.h5[PARTICLES].keys()
-            self._optional = sorted(k for k in names if k in ("velocity", "force") or k.startswith("cfntool_"))
+            self._optional = sorted(k for k in self.h5[PARTICLES].keys() if k in ("velocity", "force"))
 
     def close(self, success: bool = True) -> Path:
         """Write the buffered frames and close; on success rename the partial file to the final name."""
@@ -347,6 +362,12 @@ class H5MDWriter:
         if success:
             os.replace(self.tmp, self.path)
         return self.path
+
+    def discard(self) -> None:
+        """Close without writing the buffered frames, and delete the partial file."""
+        if self.h5.id.valid:
+            self.h5.close()
+        self.tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> H5MDWriter:
         return self
@@ -362,9 +383,9 @@ def h5_string_dtype() -> Any:
     return h5py.string_dtype()
 
 
-def _rows(shape: tuple[int, ...]) -> str:
-    """The shape of M values of one contact's ``shape``: '(M,)', '(M, 3)'."""
-    return str(("M", *shape)).replace("'", "")
+def _rows(rows: str, shape: tuple[int, ...]) -> str:
+    """The shape of the values of ``rows`` rows (N particles, M contacts) of one row's ``shape``: '(M,)', '(N, 3)'."""
+    return str((rows, *shape)).replace("'", "")
 
 
 def _fill_for(dtype: np.dtype) -> Any:
@@ -382,7 +403,13 @@ def _parameter_value(value: Any) -> Any:
 def write_h5md(
     frames: Iterable[Frame], path: str | os.PathLike, metadata: Mapping[str, Any] | None = None, **_: Any
 ) -> None:
-    """Write frames (streamed) to ``path`` atomically."""
-    with H5MDWriter(path, metadata) as writer:
+    """Write frames (streamed) to ``path`` atomically: on an error nothing is left, not even the partial file,
+    which only a writer that resumes (the simulator's) has a use for."""
+    writer = H5MDWriter(path, metadata)
+    try:
         for frame in frames:
             writer.write(frame)
+        writer.close()
+    except BaseException:
+        writer.discard()
+        raise

@@ -19,8 +19,9 @@ if TYPE_CHECKING:
     from .config import Configuration, random_configuration, read_lfdem_config, write_lfdem_config
     from .config_3d import Configuration3D, random_configuration_3d, read_lfdem_config_3d, write_lfdem_config_3d
     from .dimension import load_checkpoint, new_simulation
-    from .simulation import JammedError, Simulation, SimulationError, Snapshot
+    from .simulation import Simulation
     from .simulation_3d import Simulation3D, Snapshot3D
+    from .simulation_base import JammedError, SimulationError, Snapshot
 
 __all__ = ["Configuration", "Configuration3D", "JammedError", "Params", "Simulation", "Simulation3D",
            "SimulationError", "Snapshot", "Snapshot3D", "load_checkpoint", "new_simulation", "random_configuration",
@@ -28,8 +29,8 @@ __all__ = ["Configuration", "Configuration3D", "JammedError", "Params", "Simulat
            "write_lfdem_config_3d"]
 
 _LAZY = {"Configuration": "config", "random_configuration": "config", "read_lfdem_config": "config",
-         "write_lfdem_config": "config", "Simulation": "simulation", "SimulationError": "simulation",
-         "JammedError": "simulation", "Snapshot": "simulation", "Configuration3D": "config_3d",
+         "write_lfdem_config": "config", "Simulation": "simulation", "SimulationError": "simulation_base",
+         "JammedError": "simulation_base", "Snapshot": "simulation_base", "Configuration3D": "config_3d",
          "random_configuration_3d": "config_3d", "read_lfdem_config_3d": "config_3d",
          "write_lfdem_config_3d": "config_3d", "Simulation3D": "simulation_3d", "Snapshot3D": "simulation_3d",
          "new_simulation": "dimension", "load_checkpoint": "dimension"}

@@ -1,4 +1,5 @@
-"""The step loop, compiled: many steps per call, no Python per step.
+"""The step loop, compiled: many steps per call, no Python per step; and the parts of a step that do not depend on
+the dimension, which the 3D loop (integrator_3d.run_steps_3d) shares.
 
 Each step: assemble R and the loads at the current configuration, solve (PCG preconditioned by a possibly
 older factorisation, warm-started), fix the shear rate (stress control: gamma = (sigma* - sigma_I)/sigma_P),
@@ -13,6 +14,10 @@ stiffness K taken at theta dt into the step (Params.spring_theta: 1 the step's e
 middle, trapezoidal, second order but undamped; forces.implicit_springs): the oscillation is gone, dt follows
 the sliding and particle speeds, and the matrix is built for dt before it is known, so dt is the previous
 step's, grown by at most ``dt_growth`` and never longer than the matrix assumed.
+
+The state layout (prm, iprm, sv, iv) and the status codes are the same in 2D and 3D. Unknowns come in nodes of
+3 (2D: one per particle, (U_x, U_y, Omega_z); 3D: two, U and Omega): the loads are (4, 3 nodes) and the
+solver's permuted lanes (nodes, 6) in both.
 """
 
 from __future__ import annotations
@@ -36,13 +41,15 @@ from .resistance import assemble
 from .solver import factorize, pcg
 from .stress import xy_stress
 
-# float parameters (prm)
-(P_LX, P_LY, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
- P_RLIST, P_MAXOV, P_JAM, P_STALL, P_AREA, P_DROP, P_FCOST, P_IMPL, P_GROW) = range(24)
-N_PRM = 24
+# float parameters (prm); P_LZ is 3D's, P_MEASURE the box's area (2D) or volume (3D); the refactorisation rule's
+# factorisation cost P_FCOST and hard cap P_REFIT in PCG iterations, raised to the factor's own estimated cost and
+# a tenth of it where P_FPATTERN > 0 (3D)
+(P_LX, P_LY, P_LZ, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
+ P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW) = range(27)
+N_PRM = 27
 # integer parameters (iprm)
-I_CONTROL, I_MAXIT, I_REFIT, I_STALLN = range(4)
-N_IPRM = 4
+I_CONTROL, I_MAXIT, I_STALLN = range(3)
+N_IPRM = 3
 # float state (sv)
 (V_STRAIN, V_TIME, V_D, V_GAMMA, V_STRAIN_LIST, V_OVERLAP_WIN, V_STRETCH_WIN, V_SIGMA_P, V_SIGMA_I,
  V_OVERLAP, V_STALL0, V_DTA) = range(12)
@@ -51,31 +58,52 @@ N_SV = 12
 I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE, I_SINCE_F, I_ITS_SINCE_F = range(9)
 N_IV = 9
 
-# status codes
-ST_OUTPUT, ST_REBUILD, ST_CHUNK, ST_JAMMED, ST_STALLED, ST_NONFINITE, ST_OVERLAP, ST_SOLVER, ST_NOTSPD = range(9)
+# status codes (ST_OK: within a step, go on)
+(ST_OUTPUT, ST_REBUILD, ST_CHUNK, ST_JAMMED, ST_STALLED, ST_NONFINITE, ST_OVERLAP, ST_SOLVER, ST_NOTSPD,
+ ST_OK) = range(10)
 
 
 @njit(cache=True)
-def solve_velocities(pos, radii, pi, pj, state, nvec, rr, kimg, pc, pce, mode, frep, fspring, fl, qp, qi, qi2,
-                     perm, iperm, rowptr, col, slot, trans, parent, colptr, t0, diag, off, lrow, lval, dinv,
-                     pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv):
-    """Assemble and solve at the current configuration; sets sv[V_GAMMA] and the non-affine velocities.
+def factor_cost_estimate(colptr, n_off, pcolptr):
+    """A factorisation's cost in PCG iterations, from flop counts: about 27 sum_j c_j (c_j + 1)/2 for the factor
+    (c_j the off-diagonal blocks of column j of L, ``colptr``) against 36 (matrix blocks ``n_off`` +
+    preconditioner blocks + nodes) for one two-lane iteration. The 2D default factor_cost (24) is measured for
+    the 2D fill; in 3D the fill per column is 5-10x larger and the measured ratio grows from 18 (N = 100) to 215
+    (N = 500); this estimate gives 26 and 280."""
+    n = colptr.shape[0] - 1
+    s = 0.0
+    for j in range(n):
+        c = float(colptr[j + 1] - colptr[j])
+        s += c * (c + 1.0) / 2.0
+    return 27.0 * s / (36.0 * (n_off + pcolptr[n] + n))
 
-    Rate control: qp <- R^{-1}(gamma F_P + F_I) (one right-hand side). Stress control: qp <- R^{-1} F_P at unit
-    rate and qi <- R^{-1} F_I, then gamma from the xy stress. With implicit springs R and the loads use ``pce``,
-    the coefficients ``pc`` plus dt K for dt = sv[V_DTA]. Under Euler the contact/repulsion solution oscillates
-    from step to step, so qi is warm-started from its value two steps back (qi2, initial residual ~3 % against
-    ~100 % from the last step); with implicit springs it is smooth and extrapolated linearly (2 qi - qi2). qp
-    starts from the last step. Returns a status (ST_OUTPUT meaning success).
-    """
-    n = radii.shape[0]
-    ly = prm[P_LY]
+
+@njit(cache=True)
+def solve_coefficients(radii, pi, pj, state, mode, pc, pce, prm, sv):
+    """The pair coefficients of the step's matrix and loads: ``pc`` under Euler and on the first implicit step,
+    else ``pce`` = pc plus theta dt K for the dt the matrix assumes (sv[V_DTA])."""
     if prm[P_IMPL] > 0.0 and sv[V_DTA] > 0.0:
         implicit_springs(radii, pi, pj, state, mode, pc, prm[P_KN], prm[P_KT], sv[V_DTA] * prm[P_IMPL], pce)
-        pc = pce
-    assemble(radii, prm[P_SD], pi, pj, nvec, pc, mode, iperm, slot, trans, diag, off)
-    loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, fl)
+        return pce
+    return pc
+
+
+@njit(cache=True)
+def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr, prow,
+                pval, r, z, p, ap, xw, bw, prm, iprm, iv):
+    """Solve the assembled R (diag, off) for the loads ``fl``: qp <- R^{-1}(gamma F_P + F_I) under rate control
+    (one right-hand side); qp <- R^{-1} F_P at unit rate and qi <- R^{-1} F_I under stress control.
+
+    Under Euler the contact/repulsion solution oscillates from step to step, so qi is warm-started from its value
+    two steps back (qi2, initial residual ~3 % against ~100 % from the last step); with implicit springs it is
+    smooth and extrapolated linearly (2 qi - qi2). qp starts from the last step. The preconditioner is refactorised
+    when a solve cost more than the running average per solve since the last factorisation, the factorisation
+    counted as prm[P_FCOST] iterations (3D: or its estimated cost), or more than prm[P_REFIT] (3D: or a tenth of
+    that cost); a failed solve is retried once on a fresh factorisation. Returns ST_OK, ST_SOLVER or ST_NOTSPD.
+    """
+    n = perm.shape[0]
     stress_control = iprm[I_CONTROL] == 1
+    extrapolate = prm[P_IMPL] > 0.0
     g = prm[P_TARGET]
     # permuted lanes: stress control lane 0 = F_I (the slower one), lane 1 = F_P
     for k in range(n):
@@ -86,10 +114,7 @@ def solve_velocities(pos, radii, pi, pj, state, nvec, rr, kimg, pc, pce, mode, f
             if stress_control:
                 bw[k, c] = fi
                 bw[k, 3 + c] = fp
-                if prm[P_IMPL] > 0.0:
-                    xw[k, c] = 2.0 * qi[o + c] - qi2[o + c]
-                else:
-                    xw[k, c] = qi2[o + c]
+                xw[k, c] = 2.0 * qi[o + c] - qi2[o + c] if extrapolate else qi2[o + c]
                 xw[k, 3 + c] = qp[o + c]
             else:
                 bw[k, c] = g * fp + fi
@@ -104,17 +129,20 @@ def solve_velocities(pos, radii, pi, pj, state, nvec, rr, kimg, pc, pce, mode, f
             iv[I_NFACTOR] += 1
             iv[I_SINCE_F] = 0
             iv[I_ITS_SINCE_F] = 0
-        its = pcg(n, diag, off, rowptr, col, pcolptr, prow, pval, dinv, nlanes, bw, xw, prm[P_TOL],
-                  iprm[I_MAXIT], r, z, p, ap)
+        its = pcg(n, diag, off, rowptr, col, pcolptr, prow, pval, dinv, nlanes, bw, xw, prm[P_TOL], iprm[I_MAXIT],
+                  r, z, p, ap)
         iv[I_NSOLVE] += 1
         if its >= 0:
             iv[I_LASTIT] = its
             iv[I_TOTIT] += its
             iv[I_SINCE_F] += 1
             iv[I_ITS_SINCE_F] += its
-            # refactorise when this solve cost more than the running average per solve since the last
-            # factorisation, the factorisation itself counted as P_FCOST iterations (or past the hard cap)
-            if its > iprm[I_REFIT] or its * iv[I_SINCE_F] > prm[P_FCOST] + iv[I_ITS_SINCE_F]:
+            cost = prm[P_FCOST]
+            cap = prm[P_REFIT]
+            if prm[P_FPATTERN] > 0.0:
+                cost = max(cost, factor_cost_estimate(colptr, off.shape[0], pcolptr))
+                cap = max(cap, 0.1 * cost)
+            if its > cap or its * iv[I_SINCE_F] > cost + iv[I_ITS_SINCE_F]:
                 iv[I_REFACTOR] = 1
             break
         iv[I_REFACTOR] = 1
@@ -129,17 +157,167 @@ def solve_velocities(pos, radii, pi, pj, state, nvec, rr, kimg, pc, pce, mode, f
                 qp[o + c] = xw[k, 3 + c]
             else:
                 qp[o + c] = xw[k, c]
+    return ST_OK
+
+
+@njit(cache=True)
+def set_shear_rate(s_p, s_i, prm, iprm, sv):
+    """sv[V_GAMMA]: the target under rate control; under stress control (sigma* - sigma_I)/sigma_P from the xy
+    stresslet sums of the unit-rate and rate-independent solutions (s_p, s_i; the solvent adds exactly gamma).
+    Returns ST_OK, ST_NONFINITE or ST_JAMMED (a rate at or below jam_rate)."""
+    stress_control = iprm[I_CONTROL] == 1
     if stress_control:
-        s6 = 6.0 * math.pi / prm[P_AREA]
-        s_p, s_i = xy_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, qp, qi)
-        sig_p = s6 * s_p + 1.0  # the solvent adds exactly gamma to the printed xy stress
+        s6 = 6.0 * math.pi / prm[P_MEASURE]
+        sig_p = s6 * s_p + 1.0
         sig_i = s6 * s_i
         sv[V_SIGMA_P] = sig_p
         sv[V_SIGMA_I] = sig_i
         sv[V_GAMMA] = (prm[P_TARGET] - sig_i) / sig_p
     else:
         sv[V_GAMMA] = prm[P_TARGET]
-    return ST_OUTPUT
+    g = sv[V_GAMMA]
+    if not math.isfinite(g):
+        return ST_NONFINITE
+    if stress_control and g <= prm[P_JAM]:
+        return ST_JAMMED
+    return ST_OK
+
+
+@njit(cache=True)
+def step_length(vmax, g, strain_stop, prm, sv):
+    """(dt, landed): LF-DEM's rule dt = disp_max / max(|U|, |w|) (``vmax``), at most disp_max/|gamma|; with
+    implicit springs never longer than the step the matrix was built for (sv[V_DTA]), whose next value is this
+    rule's dt, grown by at most P_GROW over the last (the first step, V_DTA = 0, is Euler's); clipped to land on
+    ``strain_stop``."""
+    dt = prm[P_DISP] / vmax if vmax > 0.0 else math.inf
+    if abs(g) * dt > prm[P_DISP]:
+        dt = prm[P_DISP] / abs(g)
+    if prm[P_IMPL] > 0.0:
+        dta = sv[V_DTA]
+        if dta > 0.0:
+            sv[V_DTA] = min(dt, dta * prm[P_GROW])
+            dt = min(dt, dta)
+        else:
+            sv[V_DTA] = dt
+    landed = False
+    if g > 0.0 and g * dt >= strain_stop - sv[V_STRAIN]:
+        dt = (strain_stop - sv[V_STRAIN]) / g
+        landed = True
+    return dt, landed
+
+
+@njit(cache=True)
+def move(vmax, g, strain_stop, pos, vel, disp, prm, iprm, sv, iv):
+    """The step's motion for the largest speed ``vmax`` (step_length): strain, time and the Lees-Edwards offset D;
+    r += v dt (total velocities) with the Lees-Edwards wrap in y (x -+ D) and periodic x (and z in 3D); the
+    non-affine displacements since the last rebuild; the step and stall counters. Returns (status, dt, the largest
+    squared displacement since the rebuild, landed on ``strain_stop``); the status is ST_NONFINITE (nothing
+    moved) for a speed or dt that is not finite, ST_STALLED when over a window of stall_steps steps the strain
+    advanced less than stall_steps * stall_strain_per_step (a crawl near shear jamming, or a rate <= 0), else
+    ST_OK."""
+    if not math.isfinite(vmax):
+        return ST_NONFINITE, 0.0, 0.0, False
+    dt, landed = step_length(vmax, g, strain_stop, prm, sv)
+    if not math.isfinite(dt):
+        return ST_NONFINITE, dt, 0.0, landed
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    dgam = g * dt
+    sv[V_STRAIN] = strain_stop if landed else sv[V_STRAIN] + dgam
+    sv[V_TIME] += dt
+    d = (sv[V_D] + g * ly * dt) % lx
+    if d >= lx:
+        d -= lx
+    sv[V_D] = d
+    dmax = 0.0
+    for k in range(pos.shape[0]):
+        s = 0.0
+        for c in range(pos.shape[1]):
+            disp[k, c] += (vel[k, c] - g * pos[k, 1] if c == 0 else vel[k, c]) * dt
+            s += disp[k, c] * disp[k, c]
+        dmax = max(dmax, s)
+        x = pos[k, 0] + vel[k, 0] * dt
+        y = pos[k, 1] + vel[k, 1] * dt
+        if y >= ly:
+            y -= ly
+            x -= d
+        elif y < 0.0:
+            y += ly
+            x += d
+        x = x % lx
+        pos[k, 0] = x - lx if x >= lx else x
+        pos[k, 1] = y - ly if y >= ly else y
+        if pos.shape[1] == 3:
+            zk = (pos[k, 2] + vel[k, 2] * dt) % prm[P_LZ]
+            pos[k, 2] = zk - prm[P_LZ] if zk >= prm[P_LZ] else zk
+    sv[V_STRAIN_LIST] += abs(dgam)
+    iv[I_STEP] += 1
+    iv[I_STALLC] += 1
+    if iv[I_STALLC] >= iprm[I_STALLN]:
+        if sv[V_STRAIN] - sv[V_STALL0] < iprm[I_STALLN] * prm[P_STALL]:
+            return ST_STALLED, dt, dmax, landed
+        iv[I_STALLC] = 0
+        sv[V_STALL0] = sv[V_STRAIN]
+    return ST_OK, dt, dmax, landed
+
+
+@njit(cache=True)
+def end_step(worst, state, xi, dmax, landed, prm, sv):
+    """After the pair update: the overlap (``worst``) and the largest overlap and tangential stretch since the last
+    output (kn_mode 'adaptive'); ST_OVERLAP past max_overlap, ST_REBUILD when the displacement bound may let a pair
+    through the skin within one more step, ST_OUTPUT when the step landed on the output strain, else ST_OK."""
+    sv[V_OVERLAP] = worst
+    if worst > sv[V_OVERLAP_WIN]:
+        sv[V_OVERLAP_WIN] = worst
+    for q in range(state.shape[0]):
+        if state[q] >= STATE_STATIC:
+            s2 = 0.0
+            for c in range(xi.shape[1]):
+                s2 += xi[q, c] * xi[q, c]
+            s = math.sqrt(s2)
+            if s > sv[V_STRETCH_WIN]:
+                sv[V_STRETCH_WIN] = s
+    if worst > prm[P_MAXOV]:
+        return ST_OVERLAP
+    margin = prm[P_DISP] * (2.0 + prm[P_RLIST])  # what one more step can add to the pair displacement bound
+    if 2.0 * math.sqrt(dmax) + sv[V_STRAIN_LIST] * prm[P_RLIST] > prm[P_SKIN] - margin:
+        return ST_REBUILD
+    return ST_OUTPUT if landed else ST_OK
+
+
+@njit(cache=True)
+def shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, qp, qi, prm, iprm, sv):
+    """set_shear_rate with the 2D xy stresslet sums (stress control)."""
+    s_p = s_i = 0.0
+    if iprm[I_CONTROL] == 1:
+        s_p, s_i = xy_stress(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, qp, qi)
+    return set_shear_rate(s_p, s_i, prm, iprm, sv)
+
+
+@njit(cache=True)
+def velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega, wrel):
+    """Total velocities and spins at rate g from the solution (q = g qp + qi under stress control) and the
+    contacts' relative surface velocities; returns the dt rule's speed max(|U_na|, |w|), NaN if a velocity is
+    not finite."""
+    umax = 0.0
+    for k in range(pos.shape[0]):
+        if stress_control:
+            ux = g * qp[3 * k] + qi[3 * k]
+            uy = g * qp[3 * k + 1] + qi[3 * k + 1]
+            w = g * qp[3 * k + 2] + qi[3 * k + 2]
+        else:
+            ux = qp[3 * k]
+            uy = qp[3 * k + 1]
+            w = qp[3 * k + 2]
+        u2 = ux * ux + uy * uy
+        if not math.isfinite(u2 + w):
+            return math.nan
+        umax = max(umax, u2)
+        vel[k, 0] = ux + g * pos[k, 1]
+        vel[k, 1] = uy
+        omega[k] = w - 0.5 * g
+    return max(math.sqrt(umax), relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega,
+                                                          wrel))
 
 
 @njit(cache=True)
@@ -148,119 +326,32 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
               perm, iperm, rowptr, col, slot, trans, parent, colptr, t0, diag, off, lrow, lval, dinv,
               pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv, strain_stop, max_steps):
     """Advance until the strain reaches ``strain_stop`` (ST_OUTPUT) or another status; at most ``max_steps``."""
-    n = radii.shape[0]
-    lx = prm[P_LX]
     ly = prm[P_LY]
     stress_control = iprm[I_CONTROL] == 1
-    margin = prm[P_DISP] * (2.0 + prm[P_RLIST])  # what one more step can add to the pair displacement bound
     for _ in range(max_steps):
         if sv[V_STRAIN] >= strain_stop:
             return ST_OUTPUT
-        st = solve_velocities(pos, radii, pi, pj, state, nvec, rr, kimg, pc, pce, mode, frep, fspring, fl, qp, qi, qi2,
-                              perm, iperm, rowptr, col, slot, trans, parent, colptr, t0, diag, off, lrow, lval,
-                              dinv, pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
-        if st != ST_OUTPUT:
+        pcs = solve_coefficients(radii, pi, pj, state, mode, pc, pce, prm, sv)
+        assemble(radii, prm[P_SD], pi, pj, nvec, pcs, mode, iperm, slot, trans, diag, off)
+        loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, fl)
+        st = solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr,
+                         prow, pval, r, z, p, ap, xw, bw, prm, iprm, iv)
+        if st == ST_OK:
+            st = shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
+        if st != ST_OK:
             return st
         g = sv[V_GAMMA]
-        if not math.isfinite(g):
-            return ST_NONFINITE
-        if stress_control and g <= prm[P_JAM]:
-            return ST_JAMMED
-        umax = 0.0
-        for k in range(n):
-            if stress_control:
-                ux = g * qp[3 * k] + qi[3 * k]
-                uy = g * qp[3 * k + 1] + qi[3 * k + 1]
-                w = g * qp[3 * k + 2] + qi[3 * k + 2]
-            else:
-                ux = qp[3 * k]
-                uy = qp[3 * k + 1]
-                w = qp[3 * k + 2]
-            u2 = ux * ux + uy * uy
-            if not math.isfinite(u2 + w):
-                return ST_NONFINITE
-            umax = max(umax, u2)
-            vel[k, 0] = ux + g * pos[k, 1]
-            vel[k, 1] = uy
-            omega[k] = w - 0.5 * g
-        umax = math.sqrt(umax)
-        wmax = relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
-        vmax = max(umax, wmax)
-        dt = prm[P_DISP] / vmax if vmax > 0.0 else math.inf
-        if abs(g) * dt > prm[P_DISP]:
-            dt = prm[P_DISP] / abs(g)
-        if prm[P_IMPL] > 0.0:
-            # implicit springs: never move further than the step this matrix was built for (dta); the next
-            # matrix assumes this step's length, grown by at most P_GROW (the first step, dta = 0, is Euler's)
-            dta = sv[V_DTA]
-            if dta > 0.0:
-                sv[V_DTA] = min(dt, dta * prm[P_GROW])
-                dt = min(dt, dta)
-            else:
-                sv[V_DTA] = dt
-        landed = False
-        if g > 0.0 and g * dt >= strain_stop - sv[V_STRAIN]:
-            dt = (strain_stop - sv[V_STRAIN]) / g
-            landed = True
-        if not math.isfinite(dt):
-            return ST_NONFINITE
-        # move
-        dgam = g * dt
-        sv[V_STRAIN] = strain_stop if landed else sv[V_STRAIN] + dgam
-        sv[V_TIME] += dt
-        d = (sv[V_D] + g * ly * dt) % lx
-        if d >= lx:
-            d -= lx
-        sv[V_D] = d
-        dmax = 0.0
-        for k in range(n):
-            ux = vel[k, 0] - g * pos[k, 1]
-            uy = vel[k, 1]
-            disp[k, 0] += ux * dt
-            disp[k, 1] += uy * dt
-            dmax = max(dmax, disp[k, 0] * disp[k, 0] + disp[k, 1] * disp[k, 1])
-            x = pos[k, 0] + vel[k, 0] * dt
-            y = pos[k, 1] + vel[k, 1] * dt
-            if y >= ly:
-                y -= ly
-                x -= d
-            elif y < 0.0:
-                y += ly
-                x += d
-            x = x % lx
-            if x >= lx:
-                x -= lx
-            if y >= ly:
-                y -= ly
-            pos[k, 0] = x
-            pos[k, 1] = y
+        vmax = velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega, wrel)
+        st, dt, dmax, landed = move(vmax, g, strain_stop, pos, vel, disp, prm, iprm, sv, iv)
+        if st == ST_NONFINITE:
+            return st
+        for k in range(angle.shape[0]):
             angle[k] += omega[k] * dt
-        sv[V_STRAIN_LIST] += abs(dgam)
-        iv[I_STEP] += 1
-        # stalled: over a window of stall_steps steps the strain advanced less than
-        # stall_steps * stall_strain_per_step (a crawl near shear jamming, or a rate <= 0)
-        iv[I_STALLC] += 1
-        if iv[I_STALLC] >= iprm[I_STALLN]:
-            if sv[V_STRAIN] - sv[V_STALL0] < iprm[I_STALLN] * prm[P_STALL]:
-                return ST_STALLED
-            iv[I_STALLC] = 0
-            sv[V_STALL0] = sv[V_STRAIN]
-        worst = update_pairs(pos, radii, lx, ly, d, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, dt,
-                             prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT], prm[P_MUS], prm[P_MUD],
-                             prm[P_TC], pc, mode, frep, fspring)
-        sv[V_OVERLAP] = worst
-        if worst > sv[V_OVERLAP_WIN]:
-            sv[V_OVERLAP_WIN] = worst
-        for q in range(pi.shape[0]):
-            if state[q] >= STATE_STATIC:
-                s = math.sqrt(xi[q, 0] * xi[q, 0] + xi[q, 1] * xi[q, 1])
-                if s > sv[V_STRETCH_WIN]:
-                    sv[V_STRETCH_WIN] = s
-        if worst > prm[P_MAXOV]:
-            return ST_OVERLAP
-        bound = 2.0 * math.sqrt(dmax) + sv[V_STRAIN_LIST] * prm[P_RLIST]
-        if bound > prm[P_SKIN] - margin:
-            return ST_REBUILD
-        if landed:
-            return ST_OUTPUT
+        if st == ST_OK:
+            worst = update_pairs(pos, radii, prm[P_LX], ly, sv[V_D], pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel,
+                                 dt, prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT], prm[P_MUS],
+                                 prm[P_MUD], prm[P_TC], pc, mode, frep, fspring)
+            st = end_step(worst, state, xi, dmax, landed, prm, sv)
+        if st != ST_OK:
+            return st
     return ST_CHUNK

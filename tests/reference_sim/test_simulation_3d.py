@@ -1,5 +1,6 @@
-"""Simulation3D: the monolayer limit against the 2D model, a short sheared run with frictional contacts,
-checkpoints, Lees-Edwards invariance, load balance and the guards. The long run is under ``-m slow``."""
+"""Simulation3D with LF-DEM's explicit Euler scheme (the default, implicit springs: test_integrators_3d.py): the
+monolayer limit against the 2D model, a short sheared run with frictional contacts, checkpoints, Lees-Edwards
+invariance, load balance and the guards. The long run is under ``-m slow``."""
 
 from __future__ import annotations
 
@@ -136,8 +137,6 @@ def test_guards():
     from reference_sim import Configuration3D, Simulation3D, random_configuration_3d
 
     cfg = random_configuration_3d(100, 0.5, seed=1)
-    with pytest.raises(ValueError, match="explicit Euler"):
-        Simulation3D(cfg, params(integrator="implicit_springs"))
     with pytest.raises(ValueError, match="2D only"):
         Simulation3D(cfg, params(kn_mode="adaptive"))
     small = Configuration3D(cfg.positions[:4] * 0.4, cfg.radii[:4], 5.0, 5.0, 5.0)

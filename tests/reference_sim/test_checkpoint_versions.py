@@ -1,0 +1,50 @@
+"""Checkpoints written by older versions of reference_sim (tests/fixtures/reference_sim: 2D version 5, 3D version
+1, whose state layout differs) load and resume exactly as the code that wrote them did."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "reference_sim"
+
+
+@pytest.mark.parametrize("name,kind", [("2d_v5", "Simulation"), ("3d_v1", "Simulation3D")])
+def test_old_checkpoint_resumes_bit_for_bit(name, kind, tmp_path):
+    from reference_sim import load_checkpoint
+
+    sim = load_checkpoint(FIXTURES / f"checkpoint_{name}.npz")
+    assert type(sim).__name__ == kind
+    snaps = list(sim.run(strain=0.01, output_strain=0.005))
+    with np.load(FIXTURES / f"checkpoint_{name}_continued.npz") as ref:
+        assert np.array_equal(ref["strain"], [s.strain for s in snaps])
+        assert np.array_equal(ref["step"], [s.step for s in snaps])
+        assert np.array_equal(ref["time"], [s.time for s in snaps])
+        assert np.array_equal(ref["positions"], np.stack([s.positions for s in snaps]))
+        assert np.array_equal(ref["stress"], np.stack([s.stress for s in snaps]))
+        assert np.array_equal(ref["tangential_force"], np.concatenate([s.tangential_force for s in snaps]))
+        assert np.array_equal(ref["stats"], list(sim.stats.values()))
+    # saved again, it is the current version and still the same simulation
+    sim.save_checkpoint(tmp_path / "again.npz")
+    back = load_checkpoint(tmp_path / "again.npz")
+    assert back.step == sim.step and np.array_equal(back.sv, sim.sv) and np.array_equal(back.iv, sim.iv)
+
+
+def test_checkpoint_of_the_other_dimension_or_an_unknown_version_is_refused(tmp_path):
+    import json
+
+    from reference_sim import Simulation, Simulation3D
+
+    with pytest.raises(ValueError, match="not a 2D reference_sim checkpoint"):
+        Simulation.load_checkpoint(FIXTURES / "checkpoint_3d_v1.npz")
+    with pytest.raises(ValueError, match="not a 3D reference_sim checkpoint"):
+        Simulation3D.load_checkpoint(FIXTURES / "checkpoint_2d_v5.npz")
+    with np.load(FIXTURES / "checkpoint_2d_v5.npz") as f:
+        data = {k: f[k] for k in f.files}
+    meta = json.loads(str(data["meta"]))
+    data["meta"] = np.array(json.dumps({**meta, "version": 4}))
+    np.savez(tmp_path / "v4.npz", **data)
+    with pytest.raises(ValueError, match="version 4"):
+        Simulation.load_checkpoint(tmp_path / "v4.npz")

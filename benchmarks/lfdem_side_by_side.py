@@ -1,7 +1,8 @@
 """LF-DEM and ``cfntool simulate`` side by side: the same configuration and parameters, one thread each.
 
 Usage: python benchmarks/lfdem_side_by_side.py [--lfdem PATH] [--sigma 1 10 30] [--strain L] [--from-strain S]
-       [--config FILE] [--nice N] [--set KEY=VALUE ...] [--json FILE] [--out FILE]
+       [--dim 2|3] [--config FILE | --n N --phi PHI --seed SEED] [--nice N] [--set KEY=VALUE ...]
+       [--variant KEY=VALUE[,KEY=VALUE] ...] [--json FILE] [--out FILE]
 
 For each target stress sigma both programs shear the configuration (default: the LF-DEM-generated N = 500, phi 0.76
 oracle configuration) from strain 0 to L under stress control, with LF-DEM's default parameters (reference_sim's
@@ -15,11 +16,20 @@ its printed states undercount sliding contacts (docs/formats.md), cfntool's are 
 
 The LF-DEM measurement is stored in ``--json`` (default benchmarks/lfdem_side_by_side.json, with date, machine and
 command). Without ``--lfdem`` only cfntool runs, and the table quotes that stored measurement.
+
+``--dim 3``: the same in 3D, from a configuration written by cfntool (LF-DEM's own generator aborts in 3D):
+``random_configuration_3d(--n, --phi, --seed)`` (default N = 500, phi 0.55, seed 1) in LF-DEM's format
+(``write_lfdem_config_3d``), read by both programs; its SHA-256 is stored with the measurement
+(benchmarks/lfdem_side_by_side_3d.json, fragment docs/performance_refsim_lfdem_3d.md) and checked when it is
+quoted. In 2D, ``--n``/``--phi`` likewise replace the default configuration by a random one. Each ``--variant``
+is a cfntool run with more overrides, in a column of its own (e.g. ``--variant integrator=euler --variant
+integrator=implicit_springs``).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -38,6 +48,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "tests" / "fixtures" / "validation" / "D2N500VF0.76Bidi1.4_0.5Square_1_.dat"
 STORE = Path(__file__).with_suffix(".json")
+STORE_3D = STORE.with_name(STORE.stem + "_3d.json")
+RANDOM = {2: (500, 0.76), 3: (500, 0.55)}  # dim -> (N, phi) of a random configuration, unless --n / --phi
 ONE_THREAD = {"OMP_THREAD_LIMIT": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 
 
@@ -128,7 +140,9 @@ def run_lfdem(lfdem: str, sigma: float, strain: float, start: float, config: Pat
             **summarise(table, start)}
 
 
-def run_cfntool(sigma: float, strain: float, start: float, config: Path, nice: int, sets: list[str]) -> dict:
+def run_cfntool(sigma: float, strain: float, start: float, config: Path, nice: int, sets: list[str],
+                shown: str | None = None) -> dict:
+    """cfntool's run; ``shown`` names the configuration in the recorded command (default: its path)."""
     import cfntool
 
     with tempfile.TemporaryDirectory(prefix="cfntool_") as tmp:
@@ -144,10 +158,14 @@ def run_cfntool(sigma: float, strain: float, start: float, config: Path, nice: i
         steps = np.array([f.observables["steps"] for f in traj], float)
     keep = table["strain"] >= start - 1e-9
     window = table["strain"][keep]
-    cmd = ["cfntool"] + base[3:] + ["--strain", f"{strain:g}", "--out", "run.h5md"]
+    # steps over what LF-DEM counts (run_lfdem): the window when it starts at strain 1 or later, else the whole run
+    steps_per_strain = (steps[keep][1:].sum() / (window.max() - window.min()) if start >= 1.0
+                        else steps.sum() / table["strain"].max())
+    cmd = ["cfntool"] + [shown if a == str(config) and shown else a for a in base[3:]]
+    cmd += ["--strain", f"{strain:g}", "--out", "run.h5md"]
     return {"sigma": sigma, "strain": float(table["strain"].max()), "cpu_s": cpu, "startup_cpu_s": warm,
             "cpu_per_strain": cpu / float(table["strain"].max()),
-            "steps_per_strain": float(steps[keep][1:].sum() / (window.max() - window.min())),
+            "steps_per_strain": float(steps_per_strain),
             "command": shlex.join(["NUMBA_NUM_THREADS=1"] + cmd), **summarise(table, start)}
 
 
@@ -165,32 +183,34 @@ def pm(stat, digits: int) -> str:
     return f"{mean:.{digits}g}±{se:.2g}" if math.isfinite(se) else f"{mean:.{digits}g}"
 
 
-def table_lines(lf: dict[float, dict], cf: dict[float, dict]) -> list[str]:
-    sigmas = sorted(cf)
-    lines = ["| | " + " | ".join(f"sigma {s:g}" for s in sigmas) + " |", "|---|" + "---|" * len(sigmas)]
+def table_lines(lf: dict[float, dict], cf: dict[tuple[float, str], dict]) -> list[str]:
+    """One column per cfntool run, keyed (sigma, variant); LF-DEM's run at that sigma beside it."""
+    cols = sorted(cf, key=lambda c: c[0])
+    lines = ["| | " + " | ".join(f"sigma {s:g}" + (f", {v}" if v else "") for s, v in cols) + " |",
+             "|---|" + "---|" * len(cols)]
 
     def row(name, fn):
-        lines.append(f"| {name} | " + " | ".join(fn(s) for s in sigmas) + " |")
+        lines.append(f"| {name} | " + " | ".join(fn(c) for c in cols) + " |")
 
-    def lfv(s, fn):
-        return fn(lf[s]) if s in lf else "-"
+    def lfv(c, fn):
+        return fn(lf[c[0]]) if c[0] in lf else "-"
 
-    row("frames averaged (strain window) LF-DEM / cfntool", lambda s: lfv(
-        s, lambda r: f"{r['frames']} ({r['window'][0]:.2f}-{r['window'][1]:.2f})") + " / " +
-        f"{cf[s]['frames']} ({cf[s]['window'][0]:.2f}-{cf[s]['window'][1]:.2f})")
-    row("LF-DEM steps per strain", lambda s: lfv(s, lambda r: f"{r['steps_per_strain']:,.0f}".replace(",", " ")))
-    row("cfntool steps per strain", lambda s: f"{cf[s]['steps_per_strain']:,.0f}".replace(",", " "))
-    row("LF-DEM CPU s per strain (whole process)", lambda s: lfv(s, lambda r: f"{r['cpu_per_strain']:.1f}"))
-    row("cfntool CPU s per strain (whole process)", lambda s: f"{cf[s]['cpu_per_strain']:.2f}")
-    row("ratio", lambda s: lfv(s, lambda r: f"{r['cpu_per_strain'] / cf[s]['cpu_per_strain']:.1f}x"))
+    row("frames averaged (strain window) LF-DEM / cfntool", lambda c: lfv(
+        c, lambda r: f"{r['frames']} ({r['window'][0]:.2f}-{r['window'][1]:.2f})") + " / " +
+        f"{cf[c]['frames']} ({cf[c]['window'][0]:.2f}-{cf[c]['window'][1]:.2f})")
+    row("LF-DEM steps per strain", lambda c: lfv(c, lambda r: f"{r['steps_per_strain']:,.0f}".replace(",", " ")))
+    row("cfntool steps per strain", lambda c: f"{cf[c]['steps_per_strain']:,.0f}".replace(",", " "))
+    row("LF-DEM CPU s per strain (whole process)", lambda c: lfv(c, lambda r: f"{r['cpu_per_strain']:.1f}"))
+    row("cfntool CPU s per strain (whole process)", lambda c: f"{cf[c]['cpu_per_strain']:.2f}")
+    row("ratio", lambda c: lfv(c, lambda r: f"{r['cpu_per_strain'] / cf[c]['cpu_per_strain']:.1f}x"))
     row("cfntool warm-up run (0.001 strain; it compiles when numba's cache is cold), CPU s",
-        lambda s: f"{cf[s]['startup_cpu_s']:.1f}")
+        lambda c: f"{cf[c]['startup_cpu_s']:.1f}")
     for key, name, digits in (("viscosity", "viscosity", 3), ("shear_rate", "shear rate", 3), ("z", "z", 3),
                               ("sliding", "sliding fraction", 2)):
-        row(f"{name} LF-DEM / cfntool", lambda s, k=key, d=digits: lfv(s, lambda r: pm(r[k], d)) + " / " +
-            pm(cf[s][k], d))
-    row("difference / combined standard error: viscosity, z", lambda s: lfv(
-        s, lambda r: ", ".join(f"{separation(r[k], cf[s][k]):.1f}" for k in ("viscosity", "z"))))
+        row(f"{name} LF-DEM / cfntool", lambda c, k=key, d=digits: lfv(c, lambda r: pm(r[k], d)) + " / " +
+            pm(cf[c][k], d))
+    row("difference / combined standard error: viscosity, z", lambda c: lfv(
+        c, lambda r: ", ".join(f"{separation(r[k], cf[c][k]):.1f}" for k in ("viscosity", "z"))))
     return lines
 
 
@@ -199,22 +219,75 @@ def separation(a, b) -> float:
     return abs(a[0] - b[0]) / math.hypot(a[1], b[1])
 
 
+def make_config(dim: int, n: int, phi: float, seed: int, directory: Path) -> Path:
+    """cfntool's seeded random configuration of ``n`` discs (2D) or spheres (3D) at ``phi``, in LF-DEM's format."""
+    from reference_sim import random_configuration, random_configuration_3d, write_lfdem_config, write_lfdem_config_3d
+
+    path = directory / f"D{dim}N{n}VF{phi:g}Bidi1.4_0.5_cfntool_seed{seed}.dat"
+    if dim == 3:
+        write_lfdem_config_3d(random_configuration_3d(n=n, phi=phi, seed=seed), path)
+    else:
+        write_lfdem_config(random_configuration(n=n, phi=phi, seed=seed), path)
+    return path
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lfdem", help="the LF_DEM executable; without it the stored LF-DEM measurement is quoted")
     ap.add_argument("--sigma", type=float, nargs="+", default=[1.0, 10.0, 30.0], help="target stresses")
     ap.add_argument("--strain", type=float, default=2.0, help="strain run from the configuration")
     ap.add_argument("--from-strain", type=float, default=1.0, help="frames averaged: strain >= this")
-    ap.add_argument("--config", type=Path, default=CONFIG, help="LF-DEM configuration file")
+    ap.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2 (discs) or 3 (spheres)")
+    ap.add_argument("--config", type=Path, help="LF-DEM configuration file (default in 2D: the LF-DEM-generated "
+                    "N = 500, phi 0.76 oracle configuration; in 3D: a random one, see --n)")
+    ap.add_argument("--n", type=int, help="particles of a random configuration (default 500)")
+    ap.add_argument("--phi", type=float, help="its area (2D, default 0.76) or volume (3D, default 0.55) fraction")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the random configuration")
     ap.add_argument("--nice", type=int, default=0, help="run both programs under nice -n N")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="reference_sim.Params override for cfntool (repeatable), e.g. integrator=euler")
-    ap.add_argument("--json", type=Path, default=STORE, help="where the LF-DEM measurement is stored and read")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "performance_refsim_lfdem.md",
-                    help="markdown fragment (docs/performance.md gathers it); '-' for none")
+    ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
+                    help="a cfntool run with these --set overrides too, one column each (repeatable)")
+    ap.add_argument("--json", type=Path, help="where the LF-DEM measurement is stored and read (default "
+                    "benchmarks/lfdem_side_by_side.json, in 3D lfdem_side_by_side_3d.json)")
+    ap.add_argument("--out", type=Path, help="markdown fragment (docs/performance.md gathers it; default "
+                    "docs/performance_refsim_lfdem.md, in 3D performance_refsim_lfdem_3d.md); '-' for none")
     args = ap.parse_args()
+    if args.config and (args.n is not None or args.phi is not None):
+        ap.error("--config and a random configuration (--n, --phi) exclude each other")
+    generated = args.config is None and (args.dim == 3 or args.n is not None or args.phi is not None)
+    suffix = "_3d" if args.dim == 3 else ""
+    args.json = args.json or (STORE_3D if args.dim == 3 else STORE)
+    args.out = args.out or ROOT / "docs" / f"performance_refsim_lfdem{suffix}.md"
+    with tempfile.TemporaryDirectory(prefix="side_by_side_") as tmp:
+        if generated:
+            n, phi = args.n or RANDOM[args.dim][0], args.phi or RANDOM[args.dim][1]
+            args.config = make_config(args.dim, n, phi, args.seed, Path(tmp))
+            flags = f" --n {n} --phi {phi:g} --seed {args.seed}"
+            what = (f"configuration (cfntool's seeded random {'spheres' if args.dim == 3 else 'discs'}: N = {n}, "
+                    f"phi {phi:g}, seed {args.seed}, written in LF-DEM's format)")
+        else:
+            flags = f" --config {args.config}" if args.config else ""
+            args.config = args.config or CONFIG
+            what = ("LF-DEM-generated configuration (N = 500, phi 0.76)" if args.config == CONFIG
+                    else f"configuration ({args.config.name})")
+        flags = (" --dim 3" if args.dim == 3 else "") + flags
+        compare(args, what, flags, args.config.name if generated else None)
+
+
+def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) -> None:
+    """Run (or quote) LF-DEM and run cfntool on ``args.config``; print and write the table."""
+    from reference_sim.dimension import lfdem_config_dimension
+
+    if lfdem_config_dimension(args.config) != args.dim:
+        raise SystemExit(f"{args.config} is not a {args.dim}D configuration (pass --dim)")
     header = machine()
     print(header, flush=True)
+    digest = sha256(args.config)
     stored = json.loads(args.json.read_text()) if args.json.exists() else None
     lf: dict[float, dict] = {}
     if args.lfdem:
@@ -223,21 +296,30 @@ def main() -> None:
             print(f"LF-DEM sigma {s:g}: {lf[s]['cpu_per_strain']:.1f} CPU s/strain", flush=True)
         stored = {"date": time.strftime("%Y-%m-%d"), "machine": header, "strain": args.strain,
                   "from_strain": args.from_strain, "config": args.config.name,
+                  **({"config_sha256": digest} if flags else {}),  # the default 2D record stays as it was
                   "command": f"python benchmarks/lfdem_side_by_side.py --lfdem {args.lfdem} --sigma "
                              f"{' '.join(f'{s:g}' for s in args.sigma)} --strain {args.strain:g} --from-strain "
-                             f"{args.from_strain:g}" + (f" --nice {args.nice}" if args.nice else ""),
+                             f"{args.from_strain:g}" + flags + (f" --nice {args.nice}" if args.nice else ""),
                   "runs": {f"{s:g}": r for s, r in lf.items()}}
         args.json.write_text(json.dumps(stored, indent=1) + "\n")
     elif stored:
+        if stored.get("config_sha256", digest) != digest:
+            raise SystemExit(f"{args.json} holds LF-DEM's run of another configuration (SHA-256 "
+                             f"{stored['config_sha256'][:12]}, this one {digest[:12]}): rerun it with --lfdem")
         lf = {float(s): r for s, r in stored["runs"].items()}
     cf = {}
     for s in args.sigma:
-        cf[s] = run_cfntool(s, args.strain, args.from_strain, args.config, args.nice, args.sets)
-        print(f"cfntool sigma {s:g}: {cf[s]['cpu_per_strain']:.2f} CPU s/strain", flush=True)
-    lines = ["## LF-DEM side by side", "",
-             "Whole processes, one thread each, the same LF-DEM-generated configuration (N = 500, phi 0.76) and "
+        for v in args.variant or [""]:
+            sets = args.sets + [kv for kv in v.split(",") if kv]
+            cf[s, v] = run_cfntool(s, args.strain, args.from_strain, args.config, args.nice, sets, shown)
+            print(f"cfntool sigma {s:g}{' ' + v if v else ''}: {cf[s, v]['cpu_per_strain']:.2f} CPU s/strain",
+                  flush=True)
+    counted = ("steps and rheology over the averaging window" if args.from_strain >= 1.0 else "rheology over "
+               "the averaging window, steps per strain over the whole run (LF-DEM counts steps from strain 1 on only)")
+    lines = ["## LF-DEM side by side" + (", 3D" if args.dim == 3 else ""), "",
+             f"Whole processes, one thread each, the same {what} and "
              "parameters (LF-DEM's defaults, stress control, outputs every 0.01 strain); CPU = user + sys of the "
-             "process over the whole run, steps and rheology over the averaging window, standard errors from 5 "
+             f"process over the whole run, {counted}, standard errors from 5 "
              "batch means. LF-DEM's sliding fraction is as it prints it (biased low, see docs/formats.md); "
              "cfntool's is the state before each output.", "",
              f"cfntool measured {time.strftime('%Y-%m-%d')} on {header}: `python benchmarks/lfdem_side_by_side.py "

@@ -47,7 +47,7 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 3.1e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 6.3e-5, tol 1e-10 (convergence check)", {"integrator": "euler", "disp_max": 1e-3 / 16,
                                                                  "solver_tol": 1e-10}),
-    ("**defaults** (implicit_springs, theta 0.6, disp_max 1e-3, tol 1e-3)", {}),
+    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 1e-3)", {}),
     ("implicit_springs, disp_max 5e-4", {"disp_max": 5e-4}),
     ("implicit_springs, disp_max 1.25e-3", {"disp_max": 1.25e-3}),
     ("implicit_springs, disp_max 1.5e-3", {"disp_max": 1.5e-3}),
@@ -151,6 +151,10 @@ def case_error(starts: list[str], window: float, every: float, overrides: dict) 
     checkpoints)."""
     from reference_sim.dimension import load_checkpoint
 
+    warm = load_checkpoint(starts[0])  # numba's kernels loaded (or compiled) before any timing
+    warm.params = warm.params.replace(**overrides)
+    for _ in warm.run(strain=every, output_strain=every):
+        pass
     runs = []
     for path in starts:
         sim = load_checkpoint(path)

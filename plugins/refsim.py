@@ -162,7 +162,9 @@ class SimSpec:
         control, target = ("stress", self.stress) if self.stress is not None else ("rate", self.rate)
         overrides = dict(self.overrides)
         if self.dimension == 3:
-            overrides.setdefault("integrator", "euler")  # the 3D model steps with LF-DEM's explicit Euler
+            # 3D keeps LF-DEM's explicit Euler by default: implicit springs take 43 % fewer steps there but are not
+            # more accurate at disp_max 1e-3 (docs/performance_refsim_3d.md); --set integrator=implicit_springs
+            overrides.setdefault("integrator", "euler")
         try:
             return Params.preset(self.preset, control=control, target=float(target), phi=self.phi, **overrides)
         except (TypeError, ValueError) as exc:

@@ -96,6 +96,24 @@ def test_lfdem_axes_and_round_trip(tmp_path, validation_dir):
     assert (back.lx, back.ly, back.lz, back.shear_offset) == (box.lx, box.ly, box.lz, 2.5)
 
 
+def test_writer_reproduces_lfdem_generated_file(tmp_path, validation_dir):
+    """Read and written back, LF-DEM's own a3 file comes out with its own numbers: header and every row (the
+    format LF-DEM reads; benchmarks/lfdem_side_by_side.py --dim 3 feeds LF-DEM files written this way)."""
+    from reference_sim import read_lfdem_config_3d, write_lfdem_config_3d
+
+    src = validation_dir / CASE_A3
+    write_lfdem_config_3d(read_lfdem_config_3d(src), tmp_path / "c.dat")
+    ours, theirs = ((p.read_text().splitlines()) for p in (tmp_path / "c.dat", src))
+    assert ours[0] == theirs[0]
+    mine, orig = (np.array(h[1].lstrip("#").split(), float) for h in (ours, theirs))
+    keys = ours[0].lstrip("#").split()
+    exact = [keys.index(k) for k in ("np1", "np2", "lx", "ly", "lz", "dispx", "dispy")]
+    assert np.array_equal(mine[exact], orig[exact])
+    vf, vf1, vf2 = (mine[keys.index(k)] for k in ("vf", "vf1", "vf2"))
+    assert vf == pytest.approx(orig[keys.index("vf")], rel=1e-12) and vf1 + vf2 == pytest.approx(vf, rel=1e-14)
+    assert np.array_equal(np.loadtxt(tmp_path / "c.dat"), np.loadtxt(src))
+
+
 def test_lfdem_reader_errors(tmp_path):
     from reference_sim import read_lfdem_config_3d
 

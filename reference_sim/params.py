@@ -32,7 +32,7 @@ class Params:
     sd_coeff: float = 1.0  # one-body drag multiplier
     disp_max: float = 1e-3  # maximal displacement per step, units of a
     integrator: str = "implicit_springs"  # implicit_springs (contact springs at the step's end) | euler (LF-DEM's)
-    spring_theta: float = 0.6  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
+    spring_theta: float = 0.75  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
     dt_growth: float = 1.5  # implicit_springs: a step is at most this factor longer than the previous one
     kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
     kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress

@@ -70,6 +70,12 @@ class Params:
         for name in ("lub_reduce_parameter", "repulsive_length", "kn", "disp_max", "sd_coeff"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
+        step_limit = min(0.2 * self.repulsive_length, 0.1 * self.skin)
+        if self.disp_max > step_limit:
+            raise ValueError(f"disp_max {self.disp_max:g} a is too large: a step must move no particle further than "
+                             f"a fifth of the repulsion's decay length or a tenth of the neighbour skin "
+                             f"({step_limit:g} a here; twice that gave negative viscosities); the default is "
+                             "LF-DEM's 1e-3, and docs/performance_refsim.md gives the error of larger steps")
         if self.control == "rate" and not self.target > 0.0:
             raise ValueError("rate control needs a positive target shear rate")
         if self.skin <= 0.0:

@@ -198,3 +198,50 @@ def test_many_particles_crossing_the_sheared_boundary():
         crossings += int(np.sum(np.abs(sb.positions[:, 1] - prev_y) > 0.5 * base.ly))
         prev_y = sb.positions[:, 1].copy()
     assert crossings >= 3
+
+
+@pytest.mark.parametrize("disp_max", [0.011, 0.1, 0.5])
+def test_huge_step_is_refused_with_the_limit(disp_max):
+    """A step of 0.02 a (twice the limit) already gave negative viscosities at phi 0.76 in 2D, 0.1-0.5 a overlaps
+    of 0.2 a and ten steps per half strain: such runs are refused, naming the limit, not run into garbage."""
+    with pytest.raises(ValueError, match=r"disp_max .* too large.*0\.01 a here"):
+        params(control="stress", target=10.0, disp_max=disp_max)
+    # the limit follows the Debye length: the paper's lambda_D = 0.02 allows 0.004 a
+    with pytest.raises(ValueError, match=r"0\.004 a here"):
+        params(control="stress", target=10.0, disp_max=0.005, repulsive_length=0.02)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("integrator", ["implicit_springs", "euler"])
+def test_largest_allowed_step_stays_physical(dim, integrator):
+    """At the largest allowed step (0.01 a, ten times the default) dense runs stay physical: positive viscosity
+    at every output, small overlaps, finite state (measured: overlaps 0.001-0.004 a, 700-3200 steps)."""
+    from reference_sim import Simulation, Simulation3D, random_configuration, random_configuration_3d
+
+    make, sim_class, phi = ((random_configuration, Simulation, 0.76) if dim == 2
+                            else (random_configuration_3d, Simulation3D, 0.55))
+    sim = sim_class(make(n=100, phi=phi, seed=3), params(control="stress", target=10.0, disp_max=0.01,
+                                                           integrator=integrator))
+    snaps = list(sim.run(strain=0.3, output_strain=0.05))
+    assert all(s.viscosity > 0.0 and math.isfinite(s.viscosity) for s in snaps)
+    assert max(s.max_overlap for s in snaps) < 0.01
+    assert np.all(np.isfinite(sim.pos))
+
+
+def test_tiny_step_moves_continuously():
+    """disp_max 1e-6 (a thousandth of the default): 300 steps move no particle further than 300 disp_max beyond
+    the affine flow, the viscosity changes continuously, and the stall detector does not mistake it for jamming."""
+    from reference_sim import Simulation, random_configuration
+    from reference_sim import integrator as itg
+
+    sim = Simulation(random_configuration(n=100, phi=0.76, seed=3), params(control="stress", target=10.0))
+    sim.advance_to(0.05)
+    before = sim.evaluate()["viscosity"]
+    sim.params = sim.params.replace(disp_max=1e-6, stall_steps=100)
+    disp0 = sim.disp.copy()
+    status = sim._advance(1.0, max_steps=300)
+    assert status not in (itg.ST_STALLED, itg.ST_JAMMED, itg.ST_NONFINITE, itg.ST_OVERLAP)
+    assert sim.step > 0 and sim.strain > 0.05
+    moved = np.sqrt(np.sum((sim.disp - disp0) ** 2, axis=1))
+    assert moved.max() <= 300 * 1e-6 * (1 + 1e-9)
+    assert sim.evaluate()["viscosity"] == pytest.approx(before, rel=1e-2)

@@ -112,9 +112,28 @@ def summarise(table: dict[str, np.ndarray], start: float) -> dict[str, object]:
     return out
 
 
-def run_lfdem(lfdem: str, sigma: float, strain: float, start: float, config: Path, nice: int) -> dict:
+def lfdem_output_table(work: Path) -> dict[str, np.ndarray]:
+    """frame_table of the LF-DEM output in ``work`` (par_ with int_ and data_), up to its last complete frame: a run
+    stopped early (killed) leaves a cut last frame, which is reported on stderr and left out."""
     import cfntool
 
+    def complete(traj):
+        read = 0
+        try:
+            for f in traj:
+                yield f
+                read += 1
+        except cfntool.InputError as exc:
+            print(f"{work}: frames after the first {read} left out: {exc}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the reader's caution about LF-DEM's printed sliding states
+        traj = cfntool.open(str(next(work.glob("par_*.dat"))))
+        return frame_table(complete(traj), lambda f: (int(np.sum(f.contacts.state >= 2)),
+                                                      int(np.sum(f.contacts.state == 3))))
+
+
+def run_lfdem(lfdem: str, sigma: float, strain: float, start: float, config: Path, nice: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="lfdem_") as tmp:
         work = Path(tmp)
         shutil.copy(config, work / "init.dat")
@@ -123,11 +142,7 @@ def run_lfdem(lfdem: str, sigma: float, strain: float, start: float, config: Pat
         cpu = run_child(cmd, work, nice)
         steps_line = next(work.glob("t_*.dat")).read_text().splitlines()[1].split()
         total_steps, steps_from_1 = int(steps_line[3]), int(steps_line[4])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the reader's caution about LF-DEM's printed sliding states
-            traj = cfntool.open(str(next(work.glob("par_*.dat"))))
-            table = frame_table(traj, lambda f: (int(np.sum(f.contacts.state >= 2)),
-                                                 int(np.sum(f.contacts.state == 3))))
+        table = lfdem_output_table(work)
     end = float(table["strain"].max())
     # LF-DEM counts the steps from the first output past strain 1 (t_ file): use them when the window starts there
     if start >= 1.0 and end > 1.0 and steps_from_1 > 0:
@@ -238,6 +253,9 @@ def sha256(path: Path) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lfdem", help="the LF_DEM executable; without it the stored LF-DEM measurement is quoted")
+    ap.add_argument("--summarise-lfdem", type=Path, metavar="DIR",
+                    help="only print the rheology over strain >= --from-strain of LF-DEM output in DIR (a run made "
+                         "by hand with this script's parameters, possibly stopped early), then exit")
     ap.add_argument("--sigma", type=float, nargs="+", default=[1.0, 10.0, 30.0], help="target stresses")
     ap.add_argument("--strain", type=float, default=2.0, help="strain run from the configuration")
     ap.add_argument("--from-strain", type=float, default=1.0, help="frames averaged: strain >= this")
@@ -285,6 +303,9 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
 
     if lfdem_config_dimension(args.config) != args.dim:
         raise SystemExit(f"{args.config} is not a {args.dim}D configuration (pass --dim)")
+    if args.summarise_lfdem:
+        print(json.dumps(summarise(lfdem_output_table(args.summarise_lfdem), args.from_strain)))
+        return
     header = machine()
     print(header, flush=True)
     digest = sha256(args.config)

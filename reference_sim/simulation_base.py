@@ -563,7 +563,8 @@ class SimulationBase:
             if version != _CHECKPOINT_VERSION:
                 cls._upgrade(arrays, meta)
             sim = cls.__new__(cls)
-            sim.params = Params(**meta["params"])
+            # spring_theta came after some version-5 checkpoints: those ran at theta = 1 (the step's end)
+            sim.params = Params(**{"spring_theta": 1.0, **meta["params"]})
             for k, v in arrays.items():
                 setattr(sim, k, v)
             sim.chol = BlockCholesky.from_state(cls.DOF // 3 * int(sim.radii.shape[0]), chol)

@@ -48,3 +48,21 @@ def test_checkpoint_of_the_other_dimension_or_an_unknown_version_is_refused(tmp_
     np.savez(tmp_path / "v4.npz", **data)
     with pytest.raises(ValueError, match="version 4"):
         Simulation.load_checkpoint(tmp_path / "v4.npz")
+
+
+def test_checkpoint_from_before_spring_theta_resumes_at_theta_1(tmp_path):
+    """A checkpoint written before Params.spring_theta existed ran its implicit springs at the step's end
+    (theta = 1): it resumes so, not at the later default."""
+    import json
+
+    from reference_sim import Params, Simulation
+
+    with np.load(FIXTURES / "checkpoint_2d_v5.npz", allow_pickle=False) as f:
+        data = {k: f[k] for k in f.files}
+    meta = json.loads(str(data["meta"]))
+    del meta["params"]["spring_theta"]
+    data["meta"] = np.array(json.dumps(meta))
+    path = tmp_path / "before_theta.npz"
+    np.savez(path, **data)
+    assert Params().spring_theta != 1.0
+    assert Simulation.load_checkpoint(path).params.spring_theta == 1.0

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args, get_type_hints
 
 import click
 import numpy as np
@@ -153,10 +153,10 @@ class SimSpec:
                 f"--set {', '.join(unknown)}: " + ("set by --stress, --rate and --phi; " if given else "unknown; ")
                 + f"the keys --set takes are: {', '.join(settable)}"
             )
-        fields = {f.name: f for f in dataclasses.fields(Params)}
-        defaults = {name: f.default for name, f in fields.items()}
+        hints = get_type_hints(Params)
+        defaults = {f.name: f.default for f in dataclasses.fields(Params)}
         for key, value in self.overrides.items():
-            numeric = str(fields[key].type).split(" | ")[0] in ("float", "int")  # "float | None": number or unset
+            numeric = bool({float, int} & {hints[key], *get_args(hints[key])})  # float | None: number or unset
             if numeric and (isinstance(value, bool) or not isinstance(value, (int, float))):
                 raise UsageError(f"--set {key} takes a number (default {defaults[key]!r}), got {value!r}")
         control, target = ("stress", self.stress) if self.stress is not None else ("rate", self.rate)

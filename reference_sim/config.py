@@ -20,6 +20,15 @@ if TYPE_CHECKING:
 PHI_MAX = 0.84
 
 
+def particle_arrays(positions: np.ndarray, radii: np.ndarray, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """positions (N, dim) and radii (N,) as contiguous float64; ValueError if their particle counts differ."""
+    positions = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, dim)
+    radii = np.ascontiguousarray(radii, dtype=np.float64).reshape(-1)
+    if positions.shape[0] != radii.shape[0]:
+        raise ValueError("positions and radii disagree on the number of particles")
+    return positions, radii
+
+
 @dataclass
 class Configuration:
     """Discs in the box [0, lx) x [0, ly) (x flow, y gradient), Lees-Edwards offset ``shear_offset``.
@@ -34,10 +43,7 @@ class Configuration:
     shear_offset: float = 0.0
 
     def __post_init__(self) -> None:
-        self.positions = np.ascontiguousarray(self.positions, dtype=np.float64).reshape(-1, 2)
-        self.radii = np.ascontiguousarray(self.radii, dtype=np.float64).reshape(-1)
-        if self.positions.shape[0] != self.radii.shape[0]:
-            raise ValueError("positions and radii disagree on the number of particles")
+        self.positions, self.radii = particle_arrays(self.positions, self.radii, 2)
         self.lx = float(self.lx)
         self.ly = float(self.ly)
         self.shear_offset = float(self.shear_offset) % self.lx

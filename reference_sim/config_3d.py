@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from .config import _fire_velocities
+from .config import _fire_velocities, particle_arrays
 from .neighbours_3d import pair_vector_3d
 
 #: random overlap-free bidisperse sphere packings jam near this volume fraction
@@ -40,10 +40,7 @@ class Configuration3D:
     shear_offset: float = 0.0
 
     def __post_init__(self) -> None:
-        self.positions = np.ascontiguousarray(self.positions, dtype=np.float64).reshape(-1, 3)
-        self.radii = np.ascontiguousarray(self.radii, dtype=np.float64).reshape(-1)
-        if self.positions.shape[0] != self.radii.shape[0]:
-            raise ValueError("positions and radii disagree on the number of particles")
+        self.positions, self.radii = particle_arrays(self.positions, self.radii, 3)
         self.lx, self.ly, self.lz = float(self.lx), float(self.ly), float(self.lz)
         self.shear_offset = float(self.shear_offset) % self.lx
 

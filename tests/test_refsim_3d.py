@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from cfntool import UsageError
 from cfntool.cli import cli
 from cfntool_plugins.h5md import H5MDTrajectory
-from cfntool_plugins.refsim import SimSpec, checkpoint_path, run_to_h5md
+from cfntool_plugins.refsim import SimSpec
 from tests.reference_sim.test_oracle import printed_tolerance
 
 VALIDATION = Path(__file__).resolve().parent / "fixtures" / "validation"
@@ -82,31 +82,6 @@ def test_dim3_run_writes_3d_frames_and_analyses(tmp_path):
     result = CliRunner().invoke(cli, ["vtk", str(out), "--out", str(vtk)], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert (vtk / "run.pvd").exists()
-
-
-def test_dim3_interrupted_run_resumes_bit_for_bit(tmp_path):
-    spec = SimSpec(phi=0.55, stress=10.0, n=100, strain=0.06, output_strain=0.01, seed=4, dim=3)
-    reference = H5MDTrajectory(run_to_h5md(spec, tmp_path / "ref.h5md"))
-
-    class Killed(Exception):
-        pass
-
-    calls = []
-
-    def kill_after_three(done, info):
-        calls.append(done)
-        if len(calls) == 3:
-            raise Killed
-
-    out = tmp_path / "run.h5md"
-    with pytest.raises(Killed):
-        run_to_h5md(spec, out, checkpoint_seconds=0.0, progress=kill_after_three)
-    assert not out.exists() and checkpoint_path(out).exists()
-    resumed = H5MDTrajectory(run_to_h5md(spec, out))
-    assert len(resumed) == len(reference) == 7
-    for a, b in zip(reference, resumed, strict=True):
-        assert np.array_equal(a.positions, b.positions) and a.contacts == b.contacts
-        assert a.observables["viscosity"] == b.observables["viscosity"]
 
 
 def test_dimension_checks():

@@ -55,8 +55,10 @@ def test_run_writes_frames_with_observables_and_contacts(tmp_path):
     assert not checkpoint_path(out).exists()
 
 
-def test_interrupted_run_resumes_bit_for_bit(tmp_path):
-    spec = small_spec(strain=0.05)
+@pytest.mark.parametrize("dim,frames", [(2, 6), (3, 7)])
+def test_interrupted_run_resumes_bit_for_bit(tmp_path, dim, frames):
+    spec = (small_spec(strain=0.05) if dim == 2 else
+            SimSpec(phi=0.55, stress=10.0, n=100, strain=0.06, output_strain=0.01, seed=4, dim=3))
     reference = H5MDTrajectory(run_to_h5md(spec, tmp_path / "ref.h5md"))
 
     class Killed(Exception):
@@ -75,8 +77,8 @@ def test_interrupted_run_resumes_bit_for_bit(tmp_path):
     assert not out.exists() and checkpoint_path(out).exists()
     run_to_h5md(spec, out)
     resumed = H5MDTrajectory(out)
-    assert len(resumed) == len(reference) == 6
-    for a, b in zip(reference, resumed):
+    assert len(resumed) == len(reference) == frames
+    for a, b in zip(reference, resumed, strict=True):
         assert np.array_equal(a.positions, b.positions) and a.contacts == b.contacts
         assert a.observables["viscosity"] == b.observables["viscosity"]
 

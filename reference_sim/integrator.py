@@ -13,7 +13,8 @@ and its amplitude biases the stresses. ``implicit_springs`` solves (R + theta dt
 stiffness K taken at theta dt into the step (Params.spring_theta: 1 the step's end, backward Euler; 0.5 its
 middle, trapezoidal, second order but undamped; forces.implicit_springs): the oscillation is gone, dt follows
 the sliding and particle speeds, and the matrix is built for dt before it is known, so dt is the previous
-step's, grown by at most ``dt_growth`` and never longer than the matrix assumed.
+step's, grown by at most ``dt_growth`` and never longer than the matrix assumed. The rule's sliding speed is the
+step's own (Params.dt_sliding 'current') or, as LF-DEM takes it, the previous step's ('previous', rule_speed).
 
 The state layout (prm, iprm, sv, iv) and the status codes are the same in 2D and 3D. Unknowns come in nodes of
 3 (2D: one per particle, (U_x, U_y, Omega_z); 3D: two, U and Omega): the loads are (4, 3 nodes) and the
@@ -45,15 +46,15 @@ from .stress import xy_stress
 # factorisation cost P_FCOST and hard cap P_REFIT in PCG iterations, raised to the factor's own estimated cost and
 # a tenth of it where P_FPATTERN > 0 (3D)
 (P_LX, P_LY, P_LZ, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
- P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW) = range(27)
-N_PRM = 27
+ P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_LAG) = range(28)
+N_PRM = 28
 # integer parameters (iprm)
 I_CONTROL, I_MAXIT, I_STALLN = range(3)
 N_IPRM = 3
-# float state (sv)
+# float state (sv); it grows at its end only (V_WPREV came in checkpoint version 6: shorter ones are padded)
 (V_STRAIN, V_TIME, V_D, V_GAMMA, V_STRAIN_LIST, V_OVERLAP_WIN, V_STRETCH_WIN, V_SIGMA_P, V_SIGMA_I,
- V_OVERLAP, V_STALL0, V_DTA) = range(12)
-N_SV = 12
+ V_OVERLAP, V_STALL0, V_DTA, V_WPREV) = range(13)
+N_SV = 13
 # integer state (iv)
 I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE, I_SINCE_F, I_ITS_SINCE_F = range(9)
 N_IV = 9
@@ -184,6 +185,31 @@ def set_shear_rate(s_p, s_i, prm, iprm, sv):
 
 
 @njit(cache=True)
+def rule_speed(umax, wmax, prm, sv):
+    """The dt rule's speed max(|U_na|, w), NaN if ``umax`` is. w is this step's largest sliding speed ``wmax``, or
+    with P_LAG (Params.dt_sliding 'previous') LF-DEM's: the previous step's, taken after its move over the
+    contacts still frictional (sv[V_WPREV], remember_sliding_speed)."""
+    if not math.isfinite(umax):
+        return math.nan
+    return max(umax, sv[V_WPREV] if prm[P_LAG] > 0.0 else wmax)
+
+
+@njit(cache=True)
+def remember_sliding_speed(state, wrel, prm, sv):
+    """With P_LAG, after the pair update: the largest |w| of this step's velocities over the contacts that are still
+    frictional, the sliding speed of the next step's dt rule (LF-DEM updates it with the interactions)."""
+    if prm[P_LAG] > 0.0:
+        w2 = 0.0
+        for p in range(state.shape[0]):
+            if state[p] >= STATE_STATIC:
+                s = 0.0
+                for c in range(wrel.shape[1]):
+                    s += wrel[p, c] * wrel[p, c]
+                w2 = max(w2, s)
+        sv[V_WPREV] = math.sqrt(w2)
+
+
+@njit(cache=True)
 def step_length(vmax, g, strain_stop, prm, sv):
     """(dt, landed): LF-DEM's rule dt = disp_max / max(|U|, |w|) (``vmax``), at most disp_max/|gamma|; with
     implicit springs never longer than the step the matrix was built for (sv[V_DTA]), whose next value is this
@@ -297,7 +323,7 @@ def shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, qp, qi,
 @njit(cache=True)
 def velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega, wrel):
     """Total velocities and spins at rate g from the solution (q = g qp + qi under stress control) and the
-    contacts' relative surface velocities; returns the dt rule's speed max(|U_na|, |w|), NaN if a velocity is
+    contacts' relative surface velocities; returns the largest |U_na| and |w| (rule_speed), NaN if a velocity is
     not finite."""
     umax = 0.0
     for k in range(pos.shape[0]):
@@ -311,13 +337,12 @@ def velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_cont
             w = qp[3 * k + 2]
         u2 = ux * ux + uy * uy
         if not math.isfinite(u2 + w):
-            return math.nan
+            return math.nan, math.nan
         umax = max(umax, u2)
         vel[k, 0] = ux + g * pos[k, 1]
         vel[k, 1] = uy
         omega[k] = w - 0.5 * g
-    return max(math.sqrt(umax), relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega,
-                                                          wrel))
+    return math.sqrt(umax), relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
 
 
 @njit(cache=True)
@@ -341,8 +366,9 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
         if st != ST_OK:
             return st
         g = sv[V_GAMMA]
-        vmax = velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega, wrel)
-        st, dt, dmax, landed = move(vmax, g, strain_stop, pos, vel, disp, prm, iprm, sv, iv)
+        umax, wmax = velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega,
+                                wrel)
+        st, dt, dmax, landed = move(rule_speed(umax, wmax, prm, sv), g, strain_stop, pos, vel, disp, prm, iprm, sv, iv)
         if st == ST_NONFINITE:
             return st
         for k in range(angle.shape[0]):
@@ -351,6 +377,7 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
             worst = update_pairs(pos, radii, prm[P_LX], ly, sv[V_D], pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel,
                                  dt, prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT], prm[P_MUS],
                                  prm[P_MUD], prm[P_TC], pc, mode, frep, fspring)
+            remember_sliding_speed(state, wrel, prm, sv)
             st = end_step(worst, state, xi, dmax, landed, prm, sv)
         if st != ST_OK:
             return st

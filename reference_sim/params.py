@@ -8,6 +8,7 @@ from dataclasses import dataclass
 _CONTROLS = ("rate", "stress")
 _KN_MODES = ("fixed", "proportional", "adaptive")
 _INTEGRATORS = ("implicit_springs", "euler")
+_DT_SLIDING = ("current", "previous")
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,7 @@ class Params:
     integrator: str = "implicit_springs"  # implicit_springs (contact springs at the step's end) | euler (LF-DEM's)
     spring_theta: float = 0.75  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
     dt_growth: float = 1.5  # implicit_springs: a step is at most this factor longer than the previous one
+    dt_sliding: str = "current"  # dt rule's sliding speed: this step's (current) | the previous step's (LF-DEM's)
     kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
     kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress
     kn_min: float = 100.0  # lower bound of kn in the proportional and adaptive modes
@@ -55,6 +57,8 @@ class Params:
             raise ValueError(f"control must be one of {_CONTROLS}, got {self.control!r}")
         if self.integrator not in _INTEGRATORS:
             raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {self.integrator!r}")
+        if self.dt_sliding not in _DT_SLIDING:
+            raise ValueError(f"dt_sliding must be one of {_DT_SLIDING}, got {self.dt_sliding!r}")
         if not 0.5 <= self.spring_theta <= 1.0:
             raise ValueError("spring_theta must lie in [0.5, 1] (0.5: trapezoidal springs, 1: backward Euler)")
         if not self.dt_growth > 1.0:

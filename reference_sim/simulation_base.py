@@ -275,6 +275,7 @@ class SimulationBase:
         prm[itg.P_FPATTERN] = 1.0 if self._COST_FROM_PATTERN else 0.0
         prm[itg.P_IMPL] = p.spring_theta if p.integrator == "implicit_springs" else 0.0  # 0: Euler
         prm[itg.P_GROW] = p.dt_growth
+        prm[itg.P_LAG] = 1.0 if p.dt_sliding == "previous" else 0.0
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0
         iprm[itg.I_MAXIT], iprm[itg.I_STALLN] = p.solver_max_iter, p.stall_steps
@@ -562,6 +563,7 @@ class SimulationBase:
             chol = {k[5:]: f[k] for k in f.files if k.startswith("chol_")}
             if version != _CHECKPOINT_VERSION:
                 cls._upgrade(arrays, meta)
+            arrays["sv"] = np.concatenate([arrays["sv"], np.zeros(itg.N_SV - arrays["sv"].size)])  # grows at its end
             sim = cls.__new__(cls)
             # spring_theta came after some version-5 checkpoints: those ran at theta = 1 (the step's end)
             sim.params = Params(**{"spring_theta": 1.0, **meta["params"]})

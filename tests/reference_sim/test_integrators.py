@@ -64,7 +64,52 @@ def test_switching_scheme_mid_run_keeps_stepping():
         assert np.isfinite(sim.evaluate()["viscosity"])
 
 
-@pytest.mark.parametrize("bad", [{"integrator": "rk4"}, {"dt_growth": 1.0}])
+def _rule_speeds(sim) -> tuple[float, float, float]:
+    """From the arrays after a step: its largest non-affine particle speed (from the PCG solution), its largest
+    contact sliding speed |w| (the relative surface velocities of its own velocities, before its pair update), and
+    that maximum over only the contacts still frictional after the update (what LF-DEM's next dt takes)."""
+    from reference_sim import integrator as itg
+    from reference_sim.forces import STATE_STATIC
+
+    g = float(sim.sv[itg.V_GAMMA])
+    per = 3 * (sim.DOF // 3)  # unknowns per particle: (Ux, Uy, Oz) in 2D, (U, Omega) in 3D
+    u = np.stack([g * sim.qp[c::per] + sim.qi[c::per] for c in range(sim.DIM)], axis=1)
+    w = np.linalg.norm(sim.wrel, axis=1)
+    return float(np.linalg.norm(u, axis=1).max()), float(w.max()), float(w[sim.state >= STATE_STATIC].max())
+
+
+def check_dt_rule(sim, steps: int) -> None:
+    """dt = disp_max / max(|U_na|, w) (and gamma dt <= disp_max), recomputed from the arrays for ``steps`` single
+    steps. ``current``: w of the step's own velocities; ``previous`` (LF-DEM, System::updateInteractions): the
+    previous step's, over the contacts that survived its pair update, which must change some steps."""
+    from reference_sim import integrator as itg
+
+    disp_max = sim.params.disp_max
+    lagged = sim.params.dt_sliding == "previous"
+    differs = 0
+    _, _, w_prev = _rule_speeds(sim)
+    for _ in range(steps):
+        t = sim.time
+        status = sim._advance(1e9, max_steps=1)
+        umax, w_now, w_kept = _rule_speeds(sim)
+        dt = sim.time - t
+        expected = min(disp_max / max(umax, w_prev if lagged else w_now),
+                       disp_max / abs(float(sim.sv[itg.V_GAMMA])))
+        assert dt == pytest.approx(expected, rel=1e-12)
+        differs += abs(disp_max / max(umax, w_now) - dt) > 1e-3 * dt
+        w_prev = w_kept
+        if status == itg.ST_REBUILD:
+            sim._rebuild()
+    assert differs > steps // 4 if lagged else differs == 0
+
+
+@pytest.mark.parametrize("dt_sliding", ["current", "previous"])
+def test_dt_rule_takes_the_sliding_speed_of_the_step_it_is_asked_for(dt_sliding):
+    """40 Euler steps of a contact-rich 2D state, each step's dt against the rule."""
+    check_dt_rule(_contact_rich("euler", dt_sliding=dt_sliding), 40)
+
+
+@pytest.mark.parametrize("bad", [{"integrator": "rk4"}, {"dt_growth": 1.0}, {"dt_sliding": "next"}])
 def test_bad_scheme_parameters_are_rejected(bad):
     from reference_sim import Params
 

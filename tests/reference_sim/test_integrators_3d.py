@@ -10,7 +10,7 @@ import pytest
 
 from tests.reference_sim.dense_resistance_3d import matrix_3d
 from tests.reference_sim.test_analytic_3d import two_spheres, unit
-from tests.reference_sim.test_integrators import _steps
+from tests.reference_sim.test_integrators import _steps, check_dt_rule
 from tests.reference_sim.test_simulation_3d import CASE_E, monolayer
 
 
@@ -208,3 +208,14 @@ def test_t0_does_not_depend_on_the_scheme(oracle_params, validation_dir):
     for key, value in a.items():
         assert np.array_equal(value, b[key]), key
     assert a["stress"][1] == pytest.approx(10.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("dt_sliding", ["current", "previous"])
+def test_dt_rule_takes_the_sliding_speed_of_the_step_it_is_asked_for_3d(dt_sliding):
+    """The 3D loop shares the rule (integrator.rule_speed): 30 Euler steps of a sheared N = 100, phi 0.58 state."""
+    from reference_sim import Simulation3D, random_configuration_3d
+
+    sim = Simulation3D(random_configuration_3d(100, 0.58, seed=4),
+                       params(integrator="euler", dt_sliding=dt_sliding))
+    sim.advance_to(0.05)
+    check_dt_rule(sim, 30)

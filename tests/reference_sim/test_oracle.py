@@ -1,8 +1,10 @@
-"""LF-DEM oracle: t = 0 values to LF-DEM's printed precision; strain-0.05 rows loosely."""
+"""LF-DEM oracle: t = 0 values to LF-DEM's printed precision; strain-0.05 rows loosely; LF-DEM's dt rule against its
+own trajectory through the first contacts."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -106,3 +108,37 @@ def test_implicit_springs_at_strain_005_against_converged_euler(oracle, oracle_p
     assert ours.viscosity == pytest.approx(ref.viscosity, rel=5e-3)
     assert ours.shear_rate == pytest.approx(ref.shear_rate, rel=5e-3)
     assert abs(ours.contact_counts["total"] - ref.contact_counts["total"]) <= 2
+
+
+@pytest.mark.parametrize("dt_sliding", ["previous", "current"])
+def test_lfdem_dt_rule_reproduces_its_trajectory(oracle, oracle_params, validation_dir, dt_sliding):
+    """LF-DEM's own run of case e/s1 printed every 0.001 strain (tests/fixtures/reference_sim/
+    lfdem_e_s1_outputs_0.001): with LF-DEM's dt rule (``dt_sliding='previous'``, the sliding speed of the step
+    before) our Euler follows it through the first contacts (strain 0.018-0.023) within 1e-3 in viscosity and
+    shear rate with the same contact count at every row; taking the step's own sliding speed (``current``) leaves
+    it at the first contact (4 % at 0.018). Before 0.018 there are no contacts and both agree to 6 digits."""
+    import numpy as np
+
+    from reference_sim import Simulation, read_lfdem_config
+
+    lf = np.loadtxt(Path(__file__).parents[1] / "fixtures" / "reference_sim" / "lfdem_e_s1_outputs_0.001" /
+                    "data_init_p_stress1r_shear.dat", comments="#")
+    lf = lf[lf[:, 1] <= 0.023 + 1e-9]  # columns: 2 strain, 3 shear rate, 4 viscosity, 19 contact number z
+    case = oracle["cases"]["e"]
+    run = case["runs"]["s1"]
+    params = oracle_params(oracle["parameters"], run["control"], run["value"]).replace(
+        integrator="euler", dt_sliding=dt_sliding)
+    sim = Simulation(read_lfdem_config(validation_dir / case["config_file"]), params)
+    snaps = list(sim.run(strain=0.023, output_strain=0.001))
+    assert [round(s.strain, 9) for s in snaps] == [round(s, 9) for s in lf[:, 1]]
+    visc = np.array([s.viscosity for s in snaps]) / lf[:, 3] - 1.0
+    rate = np.array([s.shear_rate for s in snaps]) / lf[:, 2] - 1.0
+    z = np.array([2.0 * s.contact_counts["total"] / case["N"] for s in snaps])
+    before = lf[:, 1] < 0.018 - 1e-9
+    assert np.abs(visc[before]).max() < 1e-5 and np.abs(rate[before]).max() < 1e-5
+    assert lf[~before, 18].max() > 0.0  # contacts form in the rows after
+    if dt_sliding == "previous":
+        assert np.abs(visc).max() < 1e-3 and np.abs(rate).max() < 1e-3
+        assert np.allclose(z, lf[:, 18])
+    else:
+        assert abs(visc[~before][0]) > 0.02

@@ -3,6 +3,7 @@
 Usage: python benchmarks/lfdem_side_by_side.py [--lfdem PATH] [--sigma 1 10 30] [--strain L] [--from-strain S]
        [--dim 2|3] [--config FILE | --n N --phi PHI --seed SEED] [--nice N] [--set KEY=VALUE ...]
        [--variant KEY=VALUE[,KEY=VALUE] ...] [--json FILE] [--out FILE]
+       python benchmarks/lfdem_side_by_side.py --summarise-lfdem DIR [DIR ...] [--from-strain S]
 
 For each target stress sigma both programs shear the configuration (default: the LF-DEM-generated N = 500, phi 0.76
 oracle configuration) from strain 0 to L under stress control, with LF-DEM's default parameters (reference_sim's
@@ -109,6 +110,19 @@ def summarise(table: dict[str, np.ndarray], start: float) -> dict[str, object]:
                                                                      float(table["strain"][keep].max())]}
     for k in ("viscosity", "shear_rate", "z", "sliding"):
         out[k] = batch_stats(table[k][keep])
+    return out
+
+
+def combine(parts: list[dict[str, object]]) -> dict[str, object]:
+    """summarise() of several independent trajectories as one: means weighted by their frame counts, standard
+    errors combined in quadrature with the same weights."""
+    w = np.array([p["frames"] for p in parts], float)
+    w /= w.sum()
+    out: dict[str, object] = {"frames": int(sum(p["frames"] for p in parts)), "trajectories": len(parts),
+                              "strain_units": float(sum(p["window"][1] - p["window"][0] for p in parts))}
+    for k in ("viscosity", "shear_rate", "z", "sliding"):
+        means, ses = np.array([p[k] for p in parts], float).T
+        out[k] = (float(w @ means), float(math.sqrt(w ** 2 @ ses ** 2)))
     return out
 
 
@@ -253,9 +267,10 @@ def sha256(path: Path) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lfdem", help="the LF_DEM executable; without it the stored LF-DEM measurement is quoted")
-    ap.add_argument("--summarise-lfdem", type=Path, metavar="DIR",
-                    help="only print the rheology over strain >= --from-strain of LF-DEM output in DIR (a run made "
-                         "by hand with this script's parameters, possibly stopped early), then exit")
+    ap.add_argument("--summarise-lfdem", type=Path, nargs="+", metavar="DIR",
+                    help="only print the rheology over strain >= --from-strain of the LF-DEM output in each DIR (runs "
+                         "made by hand with this script's parameters, possibly stopped early or restarted with "
+                         "LF_DEM -c), and of them all as independent trajectories, then exit")
     ap.add_argument("--sigma", type=float, nargs="+", default=[1.0, 10.0, 30.0], help="target stresses")
     ap.add_argument("--strain", type=float, default=2.0, help="strain run from the configuration")
     ap.add_argument("--from-strain", type=float, default=1.0, help="frames averaged: strain >= this")
@@ -304,7 +319,11 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
     if lfdem_config_dimension(args.config) != args.dim:
         raise SystemExit(f"{args.config} is not a {args.dim}D configuration (pass --dim)")
     if args.summarise_lfdem:
-        print(json.dumps(summarise(lfdem_output_table(args.summarise_lfdem), args.from_strain)))
+        parts = [summarise(lfdem_output_table(d), args.from_strain) for d in args.summarise_lfdem]
+        for d, part in zip(args.summarise_lfdem, parts):
+            print(d, json.dumps(part))
+        if len(parts) > 1:
+            print("combined", json.dumps(combine(parts)))
         return
     header = machine()
     print(header, flush=True)

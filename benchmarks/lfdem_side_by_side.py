@@ -363,7 +363,7 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
              "batch means. LF-DEM's sliding fraction is as it prints it (biased low, see docs/formats.md); "
              "cfntool's is the state before each output.", "",
              f"cfntool measured {time.strftime('%Y-%m-%d')} on {header}: `python benchmarks/lfdem_side_by_side.py "
-             + " ".join(sys.argv[1:]) + "`."]
+             + shlex.join(sys.argv[1:]) + "`."]
     if stored:
         lines.append(f"LF-DEM measured {stored['date']} on {stored['machine']}: `{stored['command']}` "
                      f"(strain 0-{stored['strain']:g}, means over strain >= {stored['from_strain']:g}).")

@@ -188,10 +188,11 @@ def set_shear_rate(s_p, s_i, prm, iprm, sv):
 def rule_speed(umax, wmax, prm, sv):
     """The dt rule's speed max(|U_na|, w), NaN if ``umax`` is. w is this step's largest sliding speed ``wmax``, or
     with P_LAG (Params.dt_sliding 'previous') LF-DEM's: the previous step's, taken after its move over the
-    contacts still frictional (sv[V_WPREV], remember_sliding_speed)."""
+    contacts still frictional (sv[V_WPREV], remember_sliding_speed), unless sv[V_WPREV] < 0, set at an output
+    (LF-DEM's output step, dt = 0, recomputes it from the velocities at the output configuration)."""
     if not math.isfinite(umax):
         return math.nan
-    return max(umax, sv[V_WPREV] if prm[P_LAG] > 0.0 else wmax)
+    return max(umax, sv[V_WPREV] if prm[P_LAG] > 0.0 and sv[V_WPREV] >= 0.0 else wmax)
 
 
 @njit(cache=True)

@@ -516,6 +516,8 @@ class SimulationBase:
                 self._adapt_stiffness()
             self.sv[itg.V_OVERLAP_WIN] = 0.0
             self.sv[itg.V_STRETCH_WIN] = 0.0
+            if self.params.dt_sliding == "previous":
+                self.sv[itg.V_WPREV] = -1.0  # LF-DEM's output step: the next dt takes the current sliding speed
             yield self.snapshot()
             if target >= end:
                 return

@@ -115,3 +115,22 @@ def test_bad_scheme_parameters_are_rejected(bad):
 
     with pytest.raises(ValueError, match=next(iter(bad))):
         Params(**bad)
+
+
+def test_lfdem_dt_rule_takes_the_current_sliding_speed_once_after_an_output():
+    """LF-DEM's output step (dt = 0) recomputes the sliding speed from the velocities at the output
+    configuration, so with ``dt_sliding='previous'`` the first step after each output takes its own sliding speed
+    and the lag resumes from the next one."""
+    from reference_sim import integrator as itg
+
+    sim = _contact_rich("euler", dt_sliding="previous")
+    list(sim.run(strain=0.001, output_strain=0.001))
+    assert sim.sv[itg.V_WPREV] < 0.0
+    disp_max = sim.params.disp_max
+    t = sim.time
+    sim._advance(1e9, max_steps=1)
+    umax, w_now, _ = _rule_speeds(sim)
+    gamma = abs(float(sim.sv[itg.V_GAMMA]))
+    assert sim.time - t == pytest.approx(min(disp_max / max(umax, w_now), disp_max / gamma), rel=1e-12)
+    assert sim.sv[itg.V_WPREV] >= 0.0
+    check_dt_rule(sim, 10)

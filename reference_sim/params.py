@@ -35,7 +35,7 @@ class Params:
     integrator: str = "implicit_springs"  # implicit_springs (contact springs at the step's end) | euler (LF-DEM's)
     spring_theta: float = 0.75  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
     dt_growth: float = 1.5  # implicit_springs: a step is at most this factor longer than the previous one
-    dt_sliding: str = "current"  # dt rule's sliding speed: this step's (current) | LF-DEM's, the step before's (previous)
+    dt_sliding: str = "current"  # sliding speed in the dt rule: this step's (current) | last step's (previous, LF-DEM)
     kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
     kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress
     kn_min: float = 100.0  # lower bound of kn in the proportional and adaptive modes

@@ -343,9 +343,11 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                   "runs": {f"{s:g}": r for s, r in lf.items()}}
         args.json.write_text(json.dumps(stored, indent=1) + "\n")
     elif stored:
-        if stored.get("config_sha256", digest) != digest:
-            raise SystemExit(f"{args.json} holds LF-DEM's run of another configuration (SHA-256 "
-                             f"{stored['config_sha256'][:12]}, this one {digest[:12]}): rerun it with --lfdem")
+        recorded = stored.get("config_sha256") or sha256(CONFIG)  # the record without a digest is of CONFIG
+        if recorded != digest:
+            raise SystemExit(f"{args.json} holds LF-DEM's run of another configuration ({stored['config']}, SHA-256 "
+                             f"{recorded[:12]}; this one {args.config.name}, {digest[:12]}): rerun it with --lfdem, "
+                             "or name a new --json FILE to run cfntool alone")
         lf = {float(s): r for s, r in stored["runs"].items()}
     cf = {}
     for s in args.sigma:

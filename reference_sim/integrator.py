@@ -51,7 +51,8 @@ N_PRM = 28
 # integer parameters (iprm)
 I_CONTROL, I_MAXIT, I_STALLN = range(3)
 N_IPRM = 3
-# float state (sv); it grows at its end only (V_WPREV came in checkpoint version 6: shorter ones are padded)
+# float state (sv); it grows at its end only (V_WPREV came after the first version-6 checkpoints, whose shorter sv
+# load_checkpoint pads with zeros)
 (V_STRAIN, V_TIME, V_D, V_GAMMA, V_STRAIN_LIST, V_OVERLAP_WIN, V_STRETCH_WIN, V_SIGMA_P, V_SIGMA_I,
  V_OVERLAP, V_STALL0, V_DTA, V_WPREV) = range(13)
 N_SV = 13

@@ -497,16 +497,21 @@ class SimulationBase:
 
     def run(self, strain: float, output_strain: float = 0.01) -> Iterator[Snapshot]:
         """Shear by ``strain`` more, yielding a Snapshot at the start and at every multiple of ``output_strain``
-        (and at the end). Raises SimulationError (JammedError) with the strain, step and cause if the run stops."""
+        (and at the end). A multiple within a billionth of an interval of the start or the end is that point, so
+        rounding (a resumed run's end, 1.7 + 0.02 = 1.7200000000000002) never adds a frame a few ulps from another.
+        Raises SimulationError (JammedError) with the strain, step and cause if the run stops."""
         if output_strain <= 0.0:
             raise ValueError("output_strain must be > 0")
         start = self.strain
         end = start + float(strain)
+        tol = 1e-9 * output_strain
         yield self.snapshot()
         k = math.floor(start / output_strain + 1e-9) + 1
         while True:
-            target = min(k * output_strain, end)
-            if target <= self.strain:
+            target = k * output_strain
+            if target >= end - tol:
+                target = end
+            if target <= self.strain + tol:
                 if target >= end:
                     return
                 k += 1

@@ -39,6 +39,18 @@ def test_snapshot_fields_and_units():
     assert s.n_steps > 0 and s.step == sum(x.n_steps for x in snaps)
 
 
+@pytest.mark.parametrize("start", [1.7000000000000002, 1.6999999999999997])
+def test_output_schedule_has_no_rounding_frames(start):
+    """From a start a few ulps off a multiple (as a resumed run has), the frames are the multiples and the end:
+    1.7 + 0.02 = 1.7200000000000002 once gave a frame at 1.72 and another 2e-16 later."""
+    sim = make(control="rate", target=1.0, n=20, phi=0.5)
+    sim.advance_to(start)
+    strains = [s.strain for s in sim.run(strain=0.02, output_strain=0.002)]
+    assert len(strains) == 11
+    assert np.diff(strains) == pytest.approx(np.full(10, 0.002), rel=1e-6)
+    assert strains[-1] == start + 0.02
+
+
 def test_rate_control_keeps_rate():
     sim = make(control="rate", target=0.5)
     for s in sim.run(strain=0.02, output_strain=0.01):

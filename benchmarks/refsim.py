@@ -245,7 +245,8 @@ def case_profile(window: float) -> dict:
         "loads": ms(lambda: loads(sim.radii, sim.pos, sim.ly, sim.pi, sim.pj, sim.nvec, sim.rr, sim.kimg, sim.pc,
                                   sim.mode, sim.frep, sim.fspring, fl)),
         "factorisation": ms(lambda: factorize(sim.n, c.t0, c.diag, c.off, c.rowptr, c.col, c.parent, c.colptr,
-                                              c.lrow, c.lval, c.dinv, prm[itg.P_DROP], c.pcolptr, c.prow, c.pval), 20),
+                                              c.lrow, c.lval, c.dinv, prm[itg.P_DROP], c.pcolptr, c.prow, c.pval,
+                                              prm[itg.P_INCOMPLETE] > 0.0), 20),
         "PCG iteration, 2 lanes (preconditioner + matvec)": ms(lambda: (
             precondition(sim.n, c.pcolptr, c.prow, c.pval, c.dinv, z, True),
             matvec(sim.n, c.diag, c.off, c.rowptr, c.col, pp, ap, True))),

@@ -39,23 +39,24 @@ from .forces import (
     update_pairs,
 )
 from .resistance import assemble
-from .solver import factorize, pcg
+from .solver import factor_preconditioner, pcg
 from .stress import xy_stress
 
 # float parameters (prm); P_LZ is 3D's, P_MEASURE the box's area (2D) or volume (3D); the refactorisation rule's
 # factorisation cost P_FCOST and hard cap P_REFIT in PCG iterations, raised to the factor's own estimated cost and
-# a tenth of it where P_FPATTERN > 0 (3D)
+# a tenth of it where P_FPATTERN > 0 (3D); P_INCOMPLETE > 0: the incomplete factorisation, priced by its own work
 (P_LX, P_LY, P_LZ, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
- P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_LAG) = range(28)
-N_PRM = 28
+ P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_LAG,
+ P_INCOMPLETE) = range(29)
+N_PRM = 29
 # integer parameters (iprm)
 I_CONTROL, I_MAXIT, I_STALLN = range(3)
 N_IPRM = 3
 # float state (sv); it grows at its end only (V_WPREV came after the first version-6 checkpoints, whose shorter sv
 # load_checkpoint pads with zeros)
 (V_STRAIN, V_TIME, V_D, V_GAMMA, V_STRAIN_LIST, V_OVERLAP_WIN, V_STRETCH_WIN, V_SIGMA_P, V_SIGMA_I,
- V_OVERLAP, V_STALL0, V_DTA, V_WPREV) = range(13)
-N_SV = 13
+ V_OVERLAP, V_STALL0, V_DTA, V_WPREV, V_FWORK) = range(14)
+N_SV = 14
 # integer state (iv)
 I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE, I_SINCE_F, I_ITS_SINCE_F = range(9)
 N_IV = 9
@@ -66,17 +67,20 @@ N_IV = 9
 
 
 @njit(cache=True)
-def factor_cost_estimate(colptr, n_off, pcolptr):
-    """A factorisation's cost in PCG iterations, from flop counts: about 27 sum_j c_j (c_j + 1)/2 for the factor
-    (c_j the off-diagonal blocks of column j of L, ``colptr``) against 36 (matrix blocks ``n_off`` +
-    preconditioner blocks + nodes) for one two-lane iteration. The 2D default factor_cost (24) is measured for
-    the 2D fill; in 3D the fill per column is 5-10x larger and the measured ratio grows from 18 (N = 100) to 215
-    (N = 500); this estimate gives 26 and 280."""
+def factor_cost_estimate(colptr, n_off, pcolptr, work):
+    """A factorisation's cost in PCG iterations, from flop counts: 27 flops a 3x3 block product, ``work`` of them
+    (the factorisation's own count) or, for ``work`` < 0, the exact factor's sum_j c_j (c_j + 1)/2 (c_j the
+    off-diagonal blocks of column j of L, ``colptr``), against 36 (matrix blocks ``n_off`` + preconditioner
+    blocks + nodes) for one two-lane iteration. The 2D default factor_cost (24) is measured for the 2D fill; in
+    3D the fill per column is 5-10x larger and the measured ratio grows from 18 (N = 100) to 215 (N = 500); the
+    exact estimate gives 26 and 280."""
     n = colptr.shape[0] - 1
-    s = 0.0
-    for j in range(n):
-        c = float(colptr[j + 1] - colptr[j])
-        s += c * (c + 1.0) / 2.0
+    s = work
+    if work < 0.0:
+        s = 0.0
+        for j in range(n):
+            c = float(colptr[j + 1] - colptr[j])
+            s += c * (c + 1.0) / 2.0
     return 27.0 * s / (36.0 * (n_off + pcolptr[n] + n))
 
 
@@ -92,7 +96,7 @@ def solve_coefficients(radii, pi, pj, state, mode, pc, pce, prm, sv):
 
 @njit(cache=True)
 def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr, prow,
-                pval, r, z, p, ap, xw, bw, prm, iprm, iv):
+                pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv):
     """Solve the assembled R (diag, off) for the loads ``fl``: qp <- R^{-1}(gamma F_P + F_I) under rate control
     (one right-hand side); qp <- R^{-1} F_P at unit rate and qi <- R^{-1} F_I under stress control.
 
@@ -100,8 +104,10 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
     two steps back (qi2, initial residual ~3 % against ~100 % from the last step); with implicit springs it is
     smooth and extrapolated linearly (2 qi - qi2). qp starts from the last step. The preconditioner is refactorised
     when a solve cost more than the running average per solve since the last factorisation, the factorisation
-    counted as prm[P_FCOST] iterations (3D: or its estimated cost), or more than prm[P_REFIT] (3D: or a tenth of
-    that cost); a failed solve is retried once on a fresh factorisation. Returns ST_OK, ST_SOLVER or ST_NOTSPD.
+    counted as prm[P_FCOST] iterations (3D: or its estimated cost; incomplete: its own work, sv[V_FWORK]), or
+    more than prm[P_REFIT] (3D and incomplete: or a tenth of that cost); a failed solve is retried once on a
+    fresh factorisation. An incomplete factorisation that breaks down is replaced by the exact one. Returns ST_OK,
+    ST_SOLVER or ST_NOTSPD.
     """
     n = perm.shape[0]
     stress_control = iprm[I_CONTROL] == 1
@@ -124,9 +130,12 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
     nlanes = 2 if stress_control else 1
     for attempt in range(2):
         if iv[I_REFACTOR] != 0:
-            if not factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, prm[P_DROP], pcolptr,
-                             prow, pval):
+            incomplete = prm[P_INCOMPLETE] > 0.0 and attempt == 0  # a retry takes the exact factor
+            work = factor_preconditioner(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, prm[P_DROP],
+                                         pcolptr, prow, pval, incomplete)
+            if work < 0:
                 return ST_NOTSPD
+            sv[V_FWORK] = work
             iv[I_REFACTOR] = 0
             iv[I_NFACTOR] += 1
             iv[I_SINCE_F] = 0
@@ -141,8 +150,11 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
             iv[I_ITS_SINCE_F] += its
             cost = prm[P_FCOST]
             cap = prm[P_REFIT]
-            if prm[P_FPATTERN] > 0.0:
-                cost = max(cost, factor_cost_estimate(colptr, off.shape[0], pcolptr))
+            if prm[P_INCOMPLETE] > 0.0:
+                cost = factor_cost_estimate(colptr, off.shape[0], pcolptr, sv[V_FWORK])
+                cap = max(cap, 0.1 * cost)
+            elif prm[P_FPATTERN] > 0.0:
+                cost = max(cost, factor_cost_estimate(colptr, off.shape[0], pcolptr, -1.0))
                 cap = max(cap, 0.1 * cost)
             if its > cap or its * iv[I_SINCE_F] > cost + iv[I_ITS_SINCE_F]:
                 iv[I_REFACTOR] = 1
@@ -362,7 +374,7 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
         assemble(radii, prm[P_SD], pi, pj, nvec, pcs, mode, iperm, slot, trans, diag, off)
         loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, fl)
         st = solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr,
-                         prow, pval, r, z, p, ap, xw, bw, prm, iprm, iv)
+                         prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
         if st == ST_OK:
             st = shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st != ST_OK:

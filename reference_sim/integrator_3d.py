@@ -97,7 +97,7 @@ def run_steps_3d(pos, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc
         assemble_3d(radii, prm[P_SD], pi, pj, nvec, pcs, mode, iperm, slot, trans, diag, off)
         loads_3d(radii, pi, pj, nvec, rr, pcs, mode, frep, fspring, fl)
         st = solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr,
-                         prow, pval, r, z, p, ap, xw, bw, prm, iprm, iv)
+                         prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
         if st == ST_OK:
             st = shear_rate_3d(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st != ST_OK:

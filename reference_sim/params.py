@@ -9,6 +9,9 @@ _CONTROLS = ("rate", "stress")
 _KN_MODES = ("fixed", "proportional", "adaptive")
 _INTEGRATORS = ("implicit_springs", "euler")
 _DT_SLIDING = ("current", "previous")
+_PRECONDITIONERS = ("incomplete", "thinned")
+# precond_drop unset, by preconditioner (docs/reference_sim.md, Preconditioner)
+DROP_DEFAULTS = {"incomplete": 0.1, "thinned": 3e-3}
 
 
 @dataclass(frozen=True)
@@ -45,7 +48,8 @@ class Params:
     solver_max_iter: int = 200  # PCG iterations before a fresh factorisation is forced
     refactor_iter: int = 12  # always refactorise the preconditioner after a solve needing more iterations
     factor_cost: float = 24.0  # a factorisation costs about this many PCG iterations (refactorisation rule)
-    precond_drop: float = 3e-3  # preconditioner drops L blocks with |L_kk^-1 L_kj| below this
+    preconditioner: str = "incomplete"  # incomplete (block Cholesky dropping as it goes) | thinned (exact, then drop)
+    precond_drop: float | None = None  # drop L blocks with |L_kk^-1 L_kj| below this; None: precond_drop_in_force
     skin: float = 0.4  # neighbour-list skin (units of a)
     max_overlap: float = 0.5  # blow-up guard: an overlap a_i + a_j - r above this (units of a) stops the run
     jam_rate: float | None = None  # stress control: if set, a shear rate <= jam_rate stops the run at once
@@ -71,15 +75,23 @@ class Params:
             raise ValueError("lub_max_gap must lie in (0, 1) (tangential lubrication model)")
         if self.solver_tol is not None and not self.solver_tol > 0.0:
             raise ValueError("solver_tol must be > 0")
+        if self.preconditioner not in _PRECONDITIONERS:
+            raise ValueError(f"preconditioner must be one of {_PRECONDITIONERS}, got {self.preconditioner!r}")
+        if self.precond_drop is not None and not self.precond_drop >= 0.0:
+            raise ValueError("precond_drop must be >= 0 (0 keeps the whole factor)")
         for name in ("lub_reduce_parameter", "repulsive_length", "kn", "disp_max", "sd_coeff"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
-        step_limit = min(0.2 * self.repulsive_length, 0.1 * self.skin)
+        # Euler's limit is half as long: at 0.2 lambda_D it gave a negative shear rate at some output in 1-2 of 8
+        # dense runs (phi 0.76, sigma 10), at 0.1 lambda_D in none; implicit springs in none at 0.2 lambda_D
+        share, share_name = (0.2, "a fifth") if self.integrator == "implicit_springs" else (0.1, "a tenth")
+        step_limit = min(share * self.repulsive_length, 0.1 * self.skin)
         if self.disp_max > step_limit:
             raise ValueError(f"disp_max {self.disp_max:g} a is too large: a step must move no particle further than "
-                             f"a fifth of the repulsion's decay length or a tenth of the neighbour skin "
-                             f"({step_limit:g} a here; twice that gave negative viscosities); the default is "
-                             "LF-DEM's 1e-3, and docs/performance_refsim.md gives the error of larger steps")
+                             f"{share_name} of the repulsion's decay length ({self.integrator}) or a tenth of the "
+                             f"neighbour skin ({step_limit:g} a here; twice that gave negative viscosities); the "
+                             "default is LF-DEM's 1e-3, and docs/performance_refsim.md gives the error of larger "
+                             "steps")
         if self.control == "rate" and not self.target > 0.0:
             raise ValueError("rate control needs a positive target shear rate")
         if self.skin <= 0.0:
@@ -98,6 +110,12 @@ class Params:
         if self.solver_tol is not None:
             return self.solver_tol
         return 1e-3 if self.integrator == "implicit_springs" else 1e-6
+
+    @property
+    def precond_drop_in_force(self) -> float:
+        """The drop tolerance in force: ``precond_drop``, else 0.1 for the incomplete factor (half the solver's
+        work per step of 3e-3 at sigma = 10, 2D and 3D) and 3e-3 for the thinned exact one."""
+        return DROP_DEFAULTS[self.preconditioner] if self.precond_drop is None else self.precond_drop
 
     @property
     def kn_initial(self) -> float:

@@ -57,6 +57,7 @@ class Simulation3D(SimulationBase):
     # a factorisation costs 5-10x more iterations than in 2D (integrator.factor_cost_estimate); with the 2D hard
     # cap of 12 iterations N = 500 factorised twice as often and cost 30 % more per step than with 22
     _COST_FROM_PATTERN = True
+    _EVALUATE_INCOMPLETE = True
     _READS: ClassVar[tuple[int, ...]] = (1, *SimulationBase._READS)
 
     def __init__(self, cfg: Configuration3D, params: Params) -> None:

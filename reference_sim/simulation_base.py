@@ -112,6 +112,9 @@ class SimulationBase:
     _stress_kernels: ClassVar[tuple[Callable[..., Any], ...]]  # gu, me, repulsion and contact stress
     _snapshot_type: ClassVar[type[Snapshot]] = Snapshot
     _COST_FROM_PATTERN: ClassVar[bool] = False  # refactorisation rule: the factor's own cost (integrator.solve_lanes)
+    # evaluate(): the incomplete factor (Params.preconditioner) and more PCG iterations instead of the exact factor;
+    # 2D N = 500: 3.2 ms against 1.8; 3D N = 500: 20 ms against 104 (the exact factor's fill is 10x the matrix's)
+    _EVALUATE_INCOMPLETE: ClassVar[bool] = False
     _ARRAYS: ClassVar[tuple[str, ...]] = (
         "radii", "pos", "vel", "omega", "disp", "qp", "qi", "qi2", "sv", "iv", "pi", "pj", "sc", "nvec", "rr", "hh",
         "kimg", "state", "xi", "wrel", "pc", "mode", "frep", "fspring")
@@ -270,7 +273,8 @@ class SimulationBase:
         prm[itg.P_RLIST], prm[itg.P_MAXOV] = self._rlist, p.max_overlap
         prm[itg.P_JAM] = -math.inf if p.jam_rate is None else p.jam_rate
         prm[itg.P_STALL], prm[itg.P_MEASURE] = p.stall_strain_per_step, math.prod(self.box)
-        prm[itg.P_DROP] = p.precond_drop
+        prm[itg.P_DROP] = p.precond_drop_in_force
+        prm[itg.P_INCOMPLETE] = 1.0 if p.preconditioner == "incomplete" else 0.0
         prm[itg.P_FCOST], prm[itg.P_REFIT] = p.factor_cost, p.refactor_iter
         prm[itg.P_FPATTERN] = 1.0 if self._COST_FROM_PATTERN else 0.0
         prm[itg.P_IMPL] = p.spring_theta if p.integrator == "implicit_springs" else 0.0  # 0: Euler
@@ -365,7 +369,8 @@ class SimulationBase:
         """The resistance problem at the current configuration, no motion (LF-DEM's output row).
 
         Solves hydro, dashpot, repulsion and contact loads separately to tolerance min(1e-12, the PCG tolerance) on
-        a fresh factorisation (the stepping state is left untouched). Returns a dict in printed units:
+        a fresh factorisation, exact or (_EVALUATE_INCOMPLETE) incomplete (the stepping state is left untouched).
+        Returns a dict in printed units:
         shear_rate, viscosity, stress (2D: xx, xy, yy; 3D: xx, xy, yy, xz, yz, zz), stress_<group>,
         viscosity_<group>, n1, n2, pressure (the subclass's definitions), velocities and angular_velocities
         (total), max_velocity and max_angular_velocity (non-affine), interacting_pairs, contacts per state,
@@ -379,7 +384,8 @@ class SimulationBase:
                        c.trans, c.diag, c.off)
         fl = np.zeros((4, self.DOF * n))
         self._loads(fl)
-        if not c.factor():
+        incomplete = self._EVALUATE_INCOMPLETE and p.preconditioner == "incomplete"
+        if not c.factor(p.precond_drop_in_force if incomplete else 0.0, incomplete):
             raise SimulationError("resistance matrix not positive definite", self.strain, self.step, "factorisation")
         q = np.zeros((4, self.DOF * n))
         its = 0
@@ -572,8 +578,8 @@ class SimulationBase:
                 cls._upgrade(arrays, meta)
             arrays["sv"] = np.concatenate([arrays["sv"], np.zeros(itg.N_SV - arrays["sv"].size)])  # grows at its end
             sim = cls.__new__(cls)
-            # spring_theta came after some version-5 checkpoints: those ran at theta = 1 (the step's end)
-            sim.params = Params(**{"spring_theta": 1.0, **meta["params"]})
+            # spring_theta and preconditioner came after some version-5/6 checkpoints (theta 1, the thinned factor)
+            sim.params = Params(**{"spring_theta": 1.0, "preconditioner": "thinned", **meta["params"]})
             for k, v in arrays.items():
                 setattr(sim, k, v)
             sim.chol = BlockCholesky.from_state(cls.DOF // 3 * int(sim.radii.shape[0]), chol)

@@ -32,6 +32,7 @@ _DENSE = {"contract", "reassoc"}
 # In the hot loops indices are cast to unsigned (np.uint64) where they only index arrays: numba then drops
 # its negative-index wraparound, 5-14 % of the sweep, matvec and factorisation time (results bitwise equal).
 # Unsigned values must not meet signed ones in arithmetic (numba would promote the mix to float).
+_VISIT_WORK = 3  # factorize: a visit of the exact pattern (ereach, zero test) costs about 3 block products (3D)
 MAX_ROOT = 200  # particles in the dense root block at most (its workspace is (3 MAX_ROOT)^2 doubles)
 
 
@@ -288,22 +289,35 @@ def _keep(dinv, k, lval, q, tau2):
 
 
 @njit(cache=True, fastmath=_FAST)
-def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval):
-    """Block Cholesky of the permuted matrix, P R P^T = L L^T: off-diagonal L blocks by columns in (lrow, lval),
-    dinv = L_kk^{-1}. Up-looking over the columns j < t0; the rows k >= t0 leave the Schur complement of the
-    root supernode, which dense_cholesky factorises. Then the preconditioner copy (pcolptr, prow, pval)
-    without the blocks whose effect |L_kk^{-1} L_kj|_F is below ``tau``. Returns False if the matrix is not
-    positive definite.
+def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval,
+              incomplete):
+    """Block Cholesky of the permuted matrix, P R P^T = L L^T, and its preconditioner copy (pcolptr, prow, pval)
+    without the blocks whose effect |L_kk^{-1} L_kj|_F is below ``tau``; dinv = L_kk^{-1}. Returns the work done
+    in 3x3 block products (integrator.solve_lanes prices it against a PCG iteration; calibrated on the kernels'
+    times), -1 if a pivot is not positive definite.
 
-    Measured on N = 500 (phi 0.76): tau = 1e-3 keeps about 60 % of the blocks and leaves the PCG residual
-    history unchanged to plotting accuracy.
+    Exact (``incomplete`` False): up-looking over the columns j < t0, off-diagonal L blocks by columns in (lrow,
+    lval); the rows k >= t0 leave the Schur complement of the root supernode, which dense_cholesky factorises;
+    then the thinned copy. On N = 500 (phi 0.76) tau = 1e-3 keeps about 60 % of the blocks and leaves the PCG
+    residual history unchanged to plotting accuracy.
+
+    Incomplete: every row up-looking (no dense root), each block of row k dropped as soon as the row's pivot is
+    known, so later rows are eliminated with the kept blocks only: the work follows the kept fill, not the exact
+    one (3D, N = 500, tau = 0.1: 6 ms against 125 ms, 5.4k of 126k blocks, the same PCG iterations as the
+    thinned exact factor). The kept blocks are a subset of the exact pattern, so the exact pattern's storage
+    holds them. Its pivots include the dropped blocks' contributions; for an SPD matrix they can still fail,
+    where the caller falls back on the exact factor.
     """
+    if incomplete:
+        t0 = n
     x = np.zeros((n, 3, 3))
     nxt = colptr[:-1].copy()
     mark = -np.ones(n, np.int64)
     stack = np.empty(n, np.int64)
     path = np.empty(n, np.int64)
     keep = np.empty(colptr[n], np.bool_)
+    pending = np.zeros(n, np.bool_)  # incomplete: row k's block of column stack[t] awaits the drop test
+    work = 0
     tau2 = tau * tau
     nd = 3 * (n - t0)
     dense = np.empty((nd, nd))
@@ -331,6 +345,15 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
             j = stack[t]
             if j >= t0:
                 continue  # root columns: eliminated by dense_cholesky
+            work += _VISIT_WORK
+            if incomplete:
+                mag = 0.0
+                for r in range(3):
+                    for c in range(3):
+                        mag += abs(x[j, r, c])
+                pending[t] = mag > 0.0
+                if not pending[t]:
+                    continue  # fill of the exact pattern that the dropped blocks never created
             # L_kj = X_j L_jj^{-T} (dinv_j lower triangular)
             e = _lower(dinv, j)
             l00, l01, l02 = _lmul(e, x[j, 0, 0], x[j, 0, 1], x[j, 0, 2])
@@ -340,6 +363,7 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
                 for c in range(3):
                     x[j, r, c] = 0.0
             # X_i -= L_kj L_ij^T for the rows i < k already in column j
+            work += 1 + nxt[j] - colptr[j]
             for q in range(np.uint64(colptr[j]), np.uint64(nxt[j])):
                 i = np.uint64(lrow[q])
                 m = _block(lval, q)
@@ -363,16 +387,20 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
             lval[q, 2, 0] = l20
             lval[q, 2, 1] = l21
             lval[q, 2, 2] = l22
-            nxt[j] += 1
+            if not incomplete:
+                nxt[j] += 1
         if k < t0:
             if not _chol3_inv(d00, d10, d11, d20, d21, d22, dinv[k]):
-                return False
-            # thinning: keep the blocks of row k with |L_kk^{-1} L_kj|_F >= tau
+                return -1
+            # thinning: keep the blocks of row k with |L_kk^{-1} L_kj|_F >= tau (incomplete: only those stay in L)
             for t in range(top, n):
                 j = stack[t]
-                if j < t0:
+                if j < t0 and not incomplete:
                     q = nxt[j] - 1
                     keep[q] = _keep(dinv, k, lval, q, tau2)
+                elif j < t0 and pending[t] and _keep(dinv, k, lval, nxt[j], tau2):
+                    keep[nxt[j]] = True
+                    nxt[j] += 1
         else:
             # row k of the root's Schur complement: what is left in x and d
             a = 3 * (k - t0)
@@ -389,7 +417,8 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
             dense[a + 2, a + 1] = d21
             dense[a + 2, a + 2] = d22
     if not dense_cholesky(dense, nd):
-        return False
+        return -1
+    work += (n - t0) ** 3 // 3
     # the root's blocks into L (its columns are dense: column j holds rows j+1..n-1) and its L_kk^{-1}
     for k in range(t0, n):
         a = 3 * (k - t0)
@@ -422,7 +451,7 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
     m = 0
     for j in range(n):
         pcolptr[j] = m
-        for q in range(colptr[j], colptr[j + 1]):
+        for q in range(colptr[j], nxt[j] if j < t0 else colptr[j + 1]):
             k = lrow[q]
             # rows < t0 were tested when their row was finished; the root rows only now have L_kk^{-1}
             if keep[q] if k < t0 else _keep(dinv, k, lval, q, tau2):
@@ -432,7 +461,20 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
                         pval[m, r, c] = lval[q, r, c]
                 m += 1
     pcolptr[n] = m
-    return True
+    return work
+
+
+@njit(cache=True)
+def factor_preconditioner(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow,
+                          pval, incomplete):
+    """``factorize``, incomplete if asked; where the incomplete factor breaks down (it can for an SPD matrix), the
+    exact one. Returns factorize's work, -1 if the matrix is not positive definite."""
+    work = factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval,
+                     incomplete)
+    if work < 0 and incomplete:
+        work = factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, tau, pcolptr, prow, pval,
+                         False)
+    return work
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -669,11 +711,13 @@ class BlockCholesky:
         """Off-diagonal 3x3 blocks of L."""
         return int(self.colptr[-1])
 
-    def factor(self, drop_tol: float = 0.0) -> bool:
-        """Numeric factorisation of the assembled (diag, off) and its thinned preconditioner copy; False if the
+    def factor(self, drop_tol: float = 0.0, incomplete: bool = False) -> bool:
+        """Numeric factorisation of the assembled (diag, off) and its thinned preconditioner copy, exact or
+        incomplete (``factor_preconditioner``: the exact one where the incomplete one breaks down); False if the
         matrix is not positive definite."""
-        return bool(factorize(self.n, self.t0, self.diag, self.off, self.rowptr, self.col, self.parent, self.colptr,
-                              self.lrow, self.lval, self.dinv, drop_tol, self.pcolptr, self.prow, self.pval))
+        return factor_preconditioner(self.n, self.t0, self.diag, self.off, self.rowptr, self.col, self.parent,
+                                     self.colptr, self.lrow, self.lval, self.dinv, drop_tol, self.pcolptr, self.prow,
+                                     self.pval, incomplete) >= 0
 
     def solve(self, b: np.ndarray, x: np.ndarray, nlanes: int, tol: float, max_iter: int) -> int:
         """PCG (preconditioned by the thinned factor) on the permuted (N, 6) lanes of b, warm-started from x."""

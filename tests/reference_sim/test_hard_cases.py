@@ -209,18 +209,22 @@ def test_huge_step_is_refused_with_the_limit(disp_max):
     # the limit follows the Debye length: the paper's lambda_D = 0.02 allows 0.004 a
     with pytest.raises(ValueError, match=r"0\.004 a here"):
         params(control="stress", target=10.0, disp_max=0.005, repulsive_length=0.02)
+    # Euler's is half as long
+    with pytest.raises(ValueError, match=r"a tenth of the repulsion's decay length \(euler\).*0\.005 a here"):
+        params(control="stress", target=10.0, disp_max=0.006, integrator="euler")
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("integrator", ["implicit_springs", "euler"])
-def test_largest_allowed_step_stays_physical(dim, integrator):
-    """At the largest allowed step (0.01 a, ten times the default) dense runs stay physical: positive viscosity
-    at every output, small overlaps, finite state (measured: overlaps 0.001-0.004 a, 700-3200 steps)."""
+@pytest.mark.parametrize("integrator,disp_max", [("implicit_springs", 0.01), ("euler", 0.005)])
+def test_largest_allowed_step_stays_physical(dim, integrator, disp_max):
+    """At the largest allowed step (implicit springs 0.01 a, ten times the default; Euler 0.005 a) dense runs
+    stay physical: positive viscosity at every output, small overlaps, finite state (measured: overlaps
+    0.001-0.004 a, 700-3200 steps). Euler at 0.01 a gave a negative shear rate at an output in 1-2 of 8 seeds."""
     from reference_sim import Simulation, Simulation3D, random_configuration, random_configuration_3d
 
     make, sim_class, phi = ((random_configuration, Simulation, 0.76) if dim == 2
                             else (random_configuration_3d, Simulation3D, 0.55))
-    sim = sim_class(make(n=100, phi=phi, seed=3), params(control="stress", target=10.0, disp_max=0.01,
+    sim = sim_class(make(n=100, phi=phi, seed=3), params(control="stress", target=10.0, disp_max=disp_max,
                                                            integrator=integrator))
     snaps = list(sim.run(strain=0.3, output_strain=0.05))
     assert all(s.viscosity > 0.0 and math.isfinite(s.viscosity) for s in snaps)

@@ -109,7 +109,8 @@ def test_dt_rule_takes_the_sliding_speed_of_the_step_it_is_asked_for(dt_sliding)
     check_dt_rule(_contact_rich("euler", dt_sliding=dt_sliding), 40)
 
 
-@pytest.mark.parametrize("bad", [{"integrator": "rk4"}, {"dt_growth": 1.0}, {"dt_sliding": "next"}])
+@pytest.mark.parametrize("bad", [{"integrator": "rk4"}, {"dt_growth": 1.0}, {"dt_sliding": "next"},
+                                 {"preconditioner": "ilu"}, {"precond_drop": -1.0}])
 def test_bad_scheme_parameters_are_rejected(bad):
     from reference_sim import Params
 

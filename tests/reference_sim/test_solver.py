@@ -79,3 +79,107 @@ def test_dense_root_cholesky(m):
 def test_root_supernode_is_used(system):
     sim, c, big = system
     assert 1 < c.n - c.t0 < c.n  # a dense root, and sparse columns before it
+
+
+def _dense_factor(c):
+    """The preconditioner's L (permuted order) as a dense matrix."""
+    n = c.n
+    out = np.zeros((3 * n, 3 * n))
+    for j in range(n):
+        out[3 * j:3 * j + 3, 3 * j:3 * j + 3] = np.linalg.inv(c.dinv[j])
+        for q in range(c.pcolptr[j], c.pcolptr[j + 1]):
+            k = c.prow[q]
+            out[3 * k:3 * k + 3, 3 * j:3 * j + 3] = c.pval[q]
+    return out
+
+
+def _fresh_copy(c):
+    f = c.fresh()
+    f.diag[:] = c.diag
+    f.off[:] = c.off
+    return f
+
+
+def test_incomplete_factor_without_dropping_is_the_exact_factor(system):
+    sim, c, big = system
+    exact, inc = _fresh_copy(c), _fresh_copy(c)
+    assert exact.factor(0.0) and inc.factor(0.0, incomplete=True)
+    assert exact.pcolptr[-1] == c.nnz_blocks
+    # the incomplete one skips the blocks that are exactly zero (fill from candidate pairs out of range)
+    assert 0 < inc.pcolptr[-1] <= c.nnz_blocks
+    le, li = _dense_factor(exact), _dense_factor(inc)
+    assert np.abs(li - le).max() <= 1e-10 * np.abs(le).max()
+    b = np.random.default_rng(4).normal(size=(2, 3 * sim.n))
+    x = np.zeros((sim.n, 6))
+    assert inc.solve(_lanes(c, b), x, 2, 1e-10, 20) == 1
+
+
+@pytest.mark.parametrize("tau", [3e-3, 0.1, 0.3])
+def test_incomplete_factor_is_as_good_a_preconditioner_as_the_thinned_exact_one(system, tau):
+    """Dropping as it goes keeps about the blocks that thinning the exact factor keeps, and PCG needs about as
+    many iterations with either; it meets the tolerance in every lane against the dense solve."""
+    sim, c, big = system
+    thinned, inc = _fresh_copy(c), _fresh_copy(c)
+    assert thinned.factor(tau) and inc.factor(tau, incomplete=True)
+    assert 0 < inc.pcolptr[-1] < c.nnz_blocks
+    assert abs(inc.pcolptr[-1] - thinned.pcolptr[-1]) <= 0.1 * thinned.pcolptr[-1]
+    b = np.random.default_rng(5).normal(size=(2, 3 * sim.n))
+    its = {}
+    for name, f in (("thinned", thinned), ("incomplete", inc)):
+        x = np.zeros((sim.n, 6))
+        its[name] = f.solve(_lanes(c, b), x, 2, 1e-8, 200)
+        q = _unlanes(c, x)
+        for s in range(2):
+            assert np.linalg.norm(big @ q[s] - b[s]) <= 1e-8 * np.linalg.norm(b[s])
+    assert its["incomplete"] <= its["thinned"] + 2
+
+
+def _nearly_singular_system():
+    """A 6-node SPD block matrix (random blocks, shifted to 1e-2 above singular) whose incomplete factor at
+    tau = 0.5 meets a pivot that is not positive definite (found by search)."""
+    from reference_sim.solver import BlockCholesky
+
+    pairs = [(0, 1), (1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (2, 5)]
+    rng = np.random.default_rng(3)
+    n = 6
+    c = BlockCholesky(n, np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs]))
+    big = np.zeros((3 * n, 3 * n))
+    blocks = []
+    for i, j in pairs:
+        m = rng.normal(size=(3, 3))
+        blocks.append(m)
+        big[3 * i:3 * i + 3, 3 * j:3 * j + 3] = m
+        big[3 * j:3 * j + 3, 3 * i:3 * i + 3] = m.T
+    big += (1e-2 - np.linalg.eigvalsh(big).min()) * np.eye(3 * n)
+    for k in range(n):
+        c.diag[c.iperm[k]] = big[3 * k:3 * k + 3, 3 * k:3 * k + 3]
+    for p, m in enumerate(blocks):
+        c.off[c.slot[p]] = m.T if c.trans[p] else m
+    return c, big
+
+
+def test_incomplete_breakdown_falls_back_on_the_exact_factor():
+    from reference_sim.solver import factorize
+
+    c, big = _nearly_singular_system()
+    broken = _fresh_copy(c)
+    args = (broken.n, broken.t0, broken.diag, broken.off, broken.rowptr, broken.col, broken.parent, broken.colptr,
+            broken.lrow, broken.lval, broken.dinv, 0.5, broken.pcolptr, broken.prow, broken.pval)
+    assert factorize(*args, True) == -1  # the incomplete factor alone breaks down
+    assert factorize(*args, False) > 0  # the matrix is positive definite
+    exact, fallback = _fresh_copy(c), _fresh_copy(c)
+    assert exact.factor(0.5) and fallback.factor(0.5, incomplete=True)
+    assert np.array_equal(fallback.pval, exact.pval) and np.array_equal(fallback.dinv, exact.dinv)
+    b = np.random.default_rng(6).normal(size=(2, 3 * c.n))
+    x = np.zeros((c.n, 6))
+    assert fallback.solve(_lanes(c, b), x, 2, 1e-10, 100) > 0
+    q = _unlanes(c, x)
+    assert np.linalg.norm(big @ q[0] - b[0]) <= 1e-10 * np.linalg.norm(b[0])
+
+
+def test_preconditioner_defaults():
+    from reference_sim import Params
+
+    assert Params().preconditioner == "incomplete" and Params().precond_drop_in_force == 0.1
+    assert Params(preconditioner="thinned").precond_drop_in_force == 3e-3
+    assert Params(precond_drop=0.02).precond_drop_in_force == 0.02

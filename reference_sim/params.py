@@ -10,8 +10,6 @@ _KN_MODES = ("fixed", "proportional", "adaptive")
 _INTEGRATORS = ("implicit_springs", "euler")
 _DT_SLIDING = ("current", "previous")
 _PRECONDITIONERS = ("incomplete", "thinned")
-# precond_drop unset, by preconditioner (docs/reference_sim.md, Preconditioner)
-DROP_DEFAULTS = {"incomplete": 0.1, "thinned": 3e-3}
 
 
 @dataclass(frozen=True)
@@ -113,9 +111,15 @@ class Params:
 
     @property
     def precond_drop_in_force(self) -> float:
-        """The drop tolerance in force: ``precond_drop``, else 0.1 for the incomplete factor (half the solver's
-        work per step of 3e-3 at sigma = 10, 2D and 3D) and 3e-3 for the thinned exact one."""
-        return DROP_DEFAULTS[self.preconditioner] if self.precond_drop is None else self.precond_drop
+        """The drop tolerance in force: ``precond_drop``, else for the incomplete factor 0.1 at a PCG tolerance of
+        1e-3 or looser (implicit springs) and 0.03 at a tighter one (Euler's 1e-6), the fastest per step at
+        sigma = 10 in 3D (2D within 10 %, docs/reference_sim.md, Preconditioner); 3e-3 for the thinned exact
+        factor."""
+        if self.precond_drop is not None:
+            return self.precond_drop
+        if self.preconditioner == "thinned":
+            return 3e-3
+        return 0.1 if self.pcg_tol >= 1e-3 else 0.03
 
     @property
     def kn_initial(self) -> float:

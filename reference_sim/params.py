@@ -111,15 +111,14 @@ class Params:
 
     @property
     def precond_drop_in_force(self) -> float:
-        """The drop tolerance in force: ``precond_drop``, else for the incomplete factor 0.1 at a PCG tolerance of
-        1e-3 or looser (implicit springs) and 0.03 at a tighter one (Euler's 1e-6), the fastest per step at
-        sigma = 10 in 3D (2D within 10 %, docs/reference_sim.md, Preconditioner); 3e-3 for the thinned exact
-        factor."""
+        """The drop tolerance in force: ``precond_drop``, else 0.1 for the incomplete factor at a PCG tolerance of
+        1e-3 or looser (implicit springs: half the solver's work per step of 3e-3, the same trajectories) and
+        3e-3 otherwise (Euler's 1e-6, under which the springs' period-2 cycle amplifies solve errors: at 0.03 the
+        shear rate of oracle row e/s1 at strain 0.05 moves 4 % from the converged solve's, at 3e-3 as little as
+        with the exact factor; docs/reference_sim.md, Preconditioner)."""
         if self.precond_drop is not None:
             return self.precond_drop
-        if self.preconditioner == "thinned":
-            return 3e-3
-        return 0.1 if self.pcg_tol >= 1e-3 else 0.03
+        return 0.1 if self.preconditioner == "incomplete" and self.pcg_tol >= 1e-3 else 3e-3
 
     @property
     def kn_initial(self) -> float:

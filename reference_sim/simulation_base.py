@@ -32,6 +32,7 @@ GROUPS = ("hydro", "dashpot", "repulsion", "contact")
 # 6: one format for both dimensions (box, dimension; 3D's solver counters in iv). Still read: 2D's 5 (the same
 # arrays, the box as lx, ly) and 3D's 1 (Simulation3D._upgrade)
 _CHECKPOINT_VERSION = 6
+_EVALUATE_DROP = 0.1  # evaluate()'s incomplete preconditioner (SimulationBase._EVALUATE_INCOMPLETE)
 _REORDER_FILL = 1.1  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
 
 S = TypeVar("S", bound="SimulationBase")
@@ -112,8 +113,9 @@ class SimulationBase:
     _stress_kernels: ClassVar[tuple[Callable[..., Any], ...]]  # gu, me, repulsion and contact stress
     _snapshot_type: ClassVar[type[Snapshot]] = Snapshot
     _COST_FROM_PATTERN: ClassVar[bool] = False  # refactorisation rule: the factor's own cost (integrator.solve_lanes)
-    # evaluate(): the incomplete factor (Params.preconditioner) and more PCG iterations instead of the exact factor;
-    # 2D N = 500: 3.2 ms against 1.8; 3D N = 500: 20 ms against 104 (the exact factor's fill is 10x the matrix's)
+    # evaluate(): the incomplete factor (Params.preconditioner; at _EVALUATE_DROP whatever the scheme, so outputs do
+    # not depend on it) and more PCG iterations instead of the exact factor; 2D N = 500: 3.2 ms against 1.8; 3D
+    # N = 500: 20 ms against 104 (the exact factor's fill is 10x the matrix's), 0.03 and 0.01 cost more
     _EVALUATE_INCOMPLETE: ClassVar[bool] = False
     _ARRAYS: ClassVar[tuple[str, ...]] = (
         "radii", "pos", "vel", "omega", "disp", "qp", "qi", "qi2", "sv", "iv", "pi", "pj", "sc", "nvec", "rr", "hh",
@@ -385,7 +387,7 @@ class SimulationBase:
         fl = np.zeros((4, self.DOF * n))
         self._loads(fl)
         incomplete = self._EVALUATE_INCOMPLETE and p.preconditioner == "incomplete"
-        if not c.factor(p.precond_drop_in_force if incomplete else 0.0, incomplete):
+        if not c.factor(_EVALUATE_DROP if incomplete else 0.0, incomplete):
             raise SimulationError("resistance matrix not positive definite", self.strain, self.step, "factorisation")
         q = np.zeros((4, self.DOF * n))
         its = 0

@@ -181,7 +181,7 @@ def test_preconditioner_defaults():
     from reference_sim import Params
 
     assert Params().preconditioner == "incomplete" and Params().precond_drop_in_force == 0.1
-    assert Params(integrator="euler").precond_drop_in_force == 0.03  # PCG tolerance 1e-6: a denser factor
+    assert Params(integrator="euler").precond_drop_in_force == 3e-3  # PCG tolerance 1e-6: a denser factor
     assert Params(integrator="euler", solver_tol=1e-3).precond_drop_in_force == 0.1
     assert Params(preconditioner="thinned").precond_drop_in_force == 3e-3
     assert Params(precond_drop=0.02).precond_drop_in_force == 0.02

@@ -28,11 +28,14 @@ EULER = [  # (label, overrides); the first is the reference
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, tol 1e-4", {"integrator": "euler", "solver_tol": 1e-4}),
     ("euler, tol 1e-3", {"integrator": "euler", "solver_tol": 1e-3}),
+    ("euler, the thinned exact factor (the preconditioner before the incomplete one)",
+     {"integrator": "euler", "preconditioner": "thinned"}),
 ]
 IMPLICIT = [  # the defaults: PCG tol 1e-3 under implicit springs (Params.pcg_tol)
     ("**defaults** (implicit_springs, disp_max 1e-3, tol 1e-3)", {"integrator": "implicit_springs"}),
     ("implicit_springs, disp_max 2e-3", {"integrator": "implicit_springs", "disp_max": 2e-3}),
     ("implicit_springs, tol 1e-6", {"integrator": "implicit_springs", "solver_tol": 1e-6}),
+    ("implicit_springs, the thinned exact factor", {"integrator": "implicit_springs", "preconditioner": "thinned"}),
 ]
 
 

@@ -162,8 +162,9 @@ class SimSpec:
         control, target = ("stress", self.stress) if self.stress is not None else ("rate", self.rate)
         overrides = dict(self.overrides)
         if self.dimension == 3:
-            # 3D keeps LF-DEM's explicit Euler by default: implicit springs take 43 % fewer steps there but are not
-            # more accurate at disp_max 1e-3 (docs/performance_refsim_3d.md); --set integrator=implicit_springs
+            # 3D keeps LF-DEM's explicit Euler by default: implicit springs take about half the steps there but lie
+            # 1.5-1.7 % low in viscosity at disp_max 1e-3 (docs/performance_refsim_3d.md); --set
+            # integrator=implicit_springs
             overrides.setdefault("integrator", "euler")
         try:
             return Params.preset(self.preset, control=control, target=float(target), phi=self.phi, **overrides)

@@ -158,7 +158,8 @@ class SimSpec:
         for key, value in self.overrides.items():
             numeric = bool({float, int} & {hints[key], *get_args(hints[key])})  # float | None: number or unset
             if numeric and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                raise UsageError(f"--set {key} takes a number (default {defaults[key]!r}), got {value!r}")
+                default = "unset" if defaults[key] is None else repr(defaults[key])
+                raise UsageError(f"--set {key} takes a number (default {default}), got {value!r}")
         control, target = ("stress", self.stress) if self.stress is not None else ("rate", self.rate)
         overrides = dict(self.overrides)
         if self.dimension == 3:

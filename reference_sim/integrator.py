@@ -67,21 +67,25 @@ N_IV = 9
 
 
 @njit(cache=True)
-def factor_cost_estimate(colptr, n_off, pcolptr, work):
-    """A factorisation's cost in PCG iterations, from flop counts: 27 flops a 3x3 block product, ``work`` of them
-    (the factorisation's own count) or, for ``work`` < 0, the exact factor's sum_j c_j (c_j + 1)/2 (c_j the
-    off-diagonal blocks of column j of L, ``colptr``), against 36 (matrix blocks ``n_off`` + preconditioner
+def exact_factor_work(colptr):
+    """The exact factor's work in 3x3 block products, sum_j c_j (c_j + 1)/2 (c_j the off-diagonal blocks of column j
+    of L, ``colptr``)."""
+    s = 0.0
+    for j in range(colptr.shape[0] - 1):
+        c = float(colptr[j + 1] - colptr[j])
+        s += c * (c + 1.0) / 2.0
+    return s
+
+
+@njit(cache=True)
+def factor_cost_estimate(work, n_off, pcolptr):
+    """A factorisation's cost in PCG iterations, from flop counts: 27 flops for each of its ``work`` 3x3 block
+    products (factorize's count, or exact_factor_work) against 36 (matrix blocks ``n_off`` + preconditioner
     blocks + nodes) for one two-lane iteration. The 2D default factor_cost (24) is measured for the 2D fill; in
     3D the fill per column is 5-10x larger and the measured ratio grows from 18 (N = 100) to 215 (N = 500); the
-    exact estimate gives 26 and 280."""
-    n = colptr.shape[0] - 1
-    s = work
-    if work < 0.0:
-        s = 0.0
-        for j in range(n):
-            c = float(colptr[j + 1] - colptr[j])
-            s += c * (c + 1.0) / 2.0
-    return 27.0 * s / (36.0 * (n_off + pcolptr[n] + n))
+    exact factor's estimate gives 26 and 280."""
+    n = pcolptr.shape[0] - 1
+    return 27.0 * work / (36.0 * (n_off + pcolptr[n] + n))
 
 
 @njit(cache=True)
@@ -151,10 +155,10 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
             cost = prm[P_FCOST]
             cap = prm[P_REFIT]
             if prm[P_INCOMPLETE] > 0.0:
-                cost = factor_cost_estimate(colptr, off.shape[0], pcolptr, sv[V_FWORK])
+                cost = factor_cost_estimate(sv[V_FWORK], off.shape[0], pcolptr)
                 cap = max(cap, 0.1 * cost)
             elif prm[P_FPATTERN] > 0.0:
-                cost = max(cost, factor_cost_estimate(colptr, off.shape[0], pcolptr, -1.0))
+                cost = max(cost, factor_cost_estimate(exact_factor_work(colptr), off.shape[0], pcolptr))
                 cap = max(cap, 0.1 * cost)
             if its > cap or its * iv[I_SINCE_F] > cost + iv[I_ITS_SINCE_F]:
                 iv[I_REFACTOR] = 1

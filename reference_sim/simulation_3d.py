@@ -54,8 +54,8 @@ class Simulation3D(SimulationBase):
     _assemble = staticmethod(assemble_3d)
     _stress_kernels = (gu_stress_3d, me_stress_3d, repulsion_stress_3d, contact_stress_3d)
     _snapshot_type = Snapshot3D
-    # a factorisation costs 5-10x more iterations than in 2D (integrator.factor_cost_estimate); with the 2D hard
-    # cap of 12 iterations N = 500 factorised twice as often and cost 30 % more per step than with 22
+    # the thinned factor: a factorisation costs 5-10x more iterations than in 2D (integrator.factor_cost_estimate);
+    # with the 2D hard cap of 12 iterations N = 500 factorised twice as often and cost 30 % more per step than 22
     _COST_FROM_PATTERN = True
     _EVALUATE_INCOMPLETE = True
     _READS: ClassVar[tuple[int, ...]] = (1, *SimulationBase._READS)

@@ -47,12 +47,13 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 3.1e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 6.3e-5, tol 1e-10 (convergence check)", {"integrator": "euler", "disp_max": 1e-3 / 16,
                                                                  "solver_tol": 1e-10}),
-    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 1e-3)", {}),
+    ("**defaults** (implicit_springs, theta 0.75, re-sticking, disp_max 1e-3, tol 1e-3)", {}),
+    ("implicit_springs without re-sticking (LF-DEM's Coulomb law; the previous defaults)", {"restick": False}),
     ("implicit_springs, disp_max 5e-4", {"disp_max": 5e-4}),
     ("implicit_springs, disp_max 1.25e-3", {"disp_max": 1.25e-3}),
     ("implicit_springs, disp_max 1.5e-3", {"disp_max": 1.5e-3}),
     ("implicit_springs, disp_max 2e-3", {"disp_max": 2e-3}),
-    ("implicit_springs, theta 1 (backward Euler springs), tol 1e-6 (the previous default)",
+    ("implicit_springs, theta 1 (backward Euler springs), tol 1e-6 (the default before theta 0.75)",
      {"spring_theta": 1.0, "solver_tol": 1e-6}),
     ("implicit_springs, theta 0.5 (trapezoidal springs)", {"spring_theta": 0.5}),
     ("implicit_springs, tol 1e-6", {"solver_tol": 1e-6}),
@@ -61,7 +62,7 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, disp_max 2.5e-4", {"integrator": "euler", "disp_max": 2.5e-4}),
 ]
-OTHER_SIGMA_ROWS = (0, 2, 4, 5, 7, 11)  # at sigma = 1 and 30: reference, defaults, larger steps, previous, Euler
+OTHER_SIGMA_ROWS = (0, 2, 3, 5, 6, 8, 12)  # at sigma = 1 and 30: reference, defaults, previous, larger steps, Euler
 
 
 def _superlu_ms(sim) -> float:

@@ -7,7 +7,7 @@ N = 200 spheres at phi 0.55 (cfntool's random configuration, seed 1), sigma = 10
 apart, a window of 0.01 strain with outputs every 0.001 for each setting, each setting in its own subprocess
 (refsim.py's error case). The windows are short enough for the trajectories to stay together, so the deviations
 from the reference (explicit Euler at disp_max 1e-3/16, PCG tol 1e-10; the row at 1e-3/8 checks it) are the
-discretisation error of each setting. The implicit-springs rows run once ``Simulation3D`` takes that integrator.
+discretisation error of each setting.
 """
 
 from __future__ import annotations
@@ -24,31 +24,25 @@ REFERENCE = {"integrator": "euler", "disp_max": 1e-3 / 16, "solver_tol": 1e-10}
 EULER = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 6.3e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 1.3e-4, tol 1e-10 (convergence check)", {**REFERENCE, "disp_max": 1e-3 / 8}),
-    ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6", {"integrator": "euler"}),
+    ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6 (the `--dim 3` default before re-sticking)",
+     {"integrator": "euler"}),
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, tol 1e-4", {"integrator": "euler", "solver_tol": 1e-4}),
     ("euler, tol 1e-3", {"integrator": "euler", "solver_tol": 1e-3}),
     ("euler, the thinned exact factor (the preconditioner before the incomplete one)",
      {"integrator": "euler", "preconditioner": "thinned"}),
 ]
-IMPLICIT = [  # the defaults: PCG tol 1e-3 under implicit springs (Params.pcg_tol)
-    ("**defaults** (implicit_springs, disp_max 1e-3, tol 1e-3)", {"integrator": "implicit_springs"}),
+IMPLICIT = [  # the defaults (also of --dim 3): implicit springs, re-sticking, PCG tol 1e-3 (Params.pcg_tol)
+    ("**defaults** (implicit_springs, re-sticking, disp_max 1e-3, tol 1e-3)", {"integrator": "implicit_springs"}),
+    ("implicit_springs without re-sticking (LF-DEM's Coulomb law; the previous defaults)",
+     {"integrator": "implicit_springs", "restick": False}),
+    ("implicit_springs, disp_max 7e-4", {"integrator": "implicit_springs", "disp_max": 7e-4}),
+    ("implicit_springs, disp_max 5e-4", {"integrator": "implicit_springs", "disp_max": 5e-4}),
     ("implicit_springs, disp_max 2e-3", {"integrator": "implicit_springs", "disp_max": 2e-3}),
     ("implicit_springs, tol 1e-6", {"integrator": "implicit_springs", "solver_tol": 1e-6}),
+    ("implicit_springs, theta 1 (backward Euler springs)", {"integrator": "implicit_springs", "spring_theta": 1.0}),
     ("implicit_springs, the thinned exact factor", {"integrator": "implicit_springs", "preconditioner": "thinned"}),
 ]
-
-
-def implicit_in_3d() -> bool:
-    """Whether Simulation3D takes integrator='implicit_springs' (it refused it while 3D was Euler only)."""
-    from reference_sim import Params, Simulation3D, random_configuration_3d
-
-    try:
-        Simulation3D(random_configuration_3d(n=100, phi=0.3, seed=0),
-                     Params.preset("lfdem", control="stress", target=SIGMA, integrator="implicit_springs"))
-    except ValueError:
-        return False
-    return True
 
 
 def make_starts(directory: Path, first: float, spacing: float, count: int) -> list[str]:
@@ -76,8 +70,7 @@ def main() -> None:
     header = refsim.machine()
     print(header, flush=True)
     first, spacing, count, window, every = 0.5, 0.05, (2 if args.quick else 6), 0.01, 0.001
-    implicit = implicit_in_3d()
-    variants = EULER + (IMPLICIT if implicit else [])
+    variants = EULER + IMPLICIT
     with tempfile.TemporaryDirectory(prefix="refsim_3d_") as tmp:
         starts = make_starts(Path(tmp), first, spacing, count)
         table = refsim.error_table(window, every, count, SIGMA, variants, starts=starts)
@@ -90,8 +83,7 @@ def main() -> None:
              f"{every:g}, each setting in its own process. Deviations from the reference (the first row) of the "
              "window means of viscosity and z (mean over the starts ± its standard error, each start in brackets), "
              "and the mean frame-by-frame |deviation| of the viscosity; steps and CPU seconds per strain of the "
-             "windows (outputs included; CPU seconds of a shared machine, so compare rows of one run)."
-             + ("" if implicit else " No implicit-springs rows: Simulation3D does not take that integrator yet."),
+             "windows (outputs included; CPU seconds of a shared machine, so compare rows of one run).",
              "", *table]
     text = "\n".join(lines) + "\n"
     print(text)

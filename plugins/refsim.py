@@ -161,14 +161,9 @@ class SimSpec:
                 default = "unset" if defaults[key] is None else repr(defaults[key])
                 raise UsageError(f"--set {key} takes a number (default {default}), got {value!r}")
         control, target = ("stress", self.stress) if self.stress is not None else ("rate", self.rate)
-        overrides = dict(self.overrides)
-        if self.dimension == 3:
-            # 3D keeps LF-DEM's explicit Euler by default: implicit springs take about half the steps there but lie
-            # 1.5-1.7 % low in viscosity at disp_max 1e-3 (docs/performance_refsim_3d.md); --set
-            # integrator=implicit_springs
-            overrides.setdefault("integrator", "euler")
         try:
-            return Params.preset(self.preset, control=control, target=float(target), phi=self.phi, **overrides)
+            return Params.preset(self.preset, control=control, target=float(target), phi=self.phi,
+                                 **self.overrides)
         except (TypeError, ValueError) as exc:
             raise UsageError(f"simulation parameters ({', '.join(f'{k}={v!r}' for k, v in self.overrides.items())}"
                              f"{' given with --set' if self.overrides else ''}): {exc}") from None

@@ -112,18 +112,22 @@ def loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, out):
 
 @njit(cache=True)
 def update_pairs(pos, radii, lx, ly, shear_offset, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, dt,
-                 lub_max_gap, delta, lam, kn, kt, mu_s, mu_d, t_c, pc, mode, frep, fspring):
+                 lub_max_gap, delta, lam, kn, kt, mu_s, mu_d, t_c, pc, mode, frep, fspring, restick):
     """Step 5 of the Euler step for every candidate pair, in LF-DEM's order.
 
     stretch += w dt (w: tangential relative surface velocity computed before the move), new geometry, contact
     on (h <= 0: state static, zero stretch) / off, spring forces and the Coulomb law on the spring loads,
     lubrication coefficients, repulsion. Returns the largest overlap delta = a_i + a_j - r (units of a).
+    ``restick`` (implicit springs): a sliding contact that moved against its stretch and overshot the Coulomb
+    bound sticks, at the bound, instead of sliding the other way: its velocity, taken with the friction force
+    in the old direction for the whole step, overshot a reversal that the implicit spring resolves.
     """
     dash_normal = 4.0 * kn * t_c if t_c > 0.0 else 1.0 / delta
     worst = 0.0
     for p in range(pi.shape[0]):
         i = pi[p]
         j = pj[p]
+        reversing = restick and state[p] == STATE_SLIDING and wrel[p, 0] * xi[p, 0] + wrel[p, 1] * xi[p, 1] < 0.0
         if state[p] >= STATE_STATIC and dt > 0.0:
             xi[p, 0] += wrel[p, 0] * dt
             xi[p, 1] += wrel[p, 1] * dt
@@ -175,7 +179,7 @@ def update_pairs(pos, radii, lx, ly, shear_offset, pi, pj, sc, nvec, rr, hh, kim
                 ft = kt * abar * math.sqrt(xi[p, 0] * xi[p, 0] + xi[p, 1] * xi[p, 1])
                 bound = (mu_s if state[p] == STATE_STATIC else mu_d) * fn
                 if ft > bound:
-                    state[p] = STATE_SLIDING
+                    state[p] = STATE_STATIC if reversing else STATE_SLIDING
                     scale = mu_d * fn / ft
                     xi[p, 0] *= scale
                     xi[p, 1] *= scale

@@ -114,16 +114,19 @@ def loads_3d(radii, pi, pj, nvec, rr, pc, mode, frep, fspring, out):
 
 @njit(cache=True)
 def update_pairs_3d(pos, radii, lx, ly, lz, shear_offset, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, dt,
-                    lub_max_gap, delta, lam, kn, kt, mu_s, mu_d, t_c, pc, mode, frep, fspring):
+                    lub_max_gap, delta, lam, kn, kt, mu_s, mu_d, t_c, pc, mode, frep, fspring, restick):
     """The pair update of one step, in LF-DEM's order (as forces.update_pairs in 2D): stretch += w dt,
     new geometry, contact on (h <= 0: static, zero stretch) / off, stretch projected onto the plane normal
     to the new n, springs and the Coulomb law on the spring load, lubrication or dashpot coefficients,
-    repulsion. Returns the largest overlap a_i + a_j - r (units of a)."""
+    repulsion, and with ``restick`` 2D's re-sticking of a reversing sliding contact. Returns the largest overlap
+    a_i + a_j - r (units of a)."""
     dash_normal = 4.0 * kn * t_c if t_c > 0.0 else 1.0 / delta
     worst = 0.0
     for p in range(pi.shape[0]):
         i = pi[p]
         j = pj[p]
+        reversing = restick and state[p] == STATE_SLIDING and (
+            wrel[p, 0] * xi[p, 0] + wrel[p, 1] * xi[p, 1] + wrel[p, 2] * xi[p, 2] < 0.0)
         if state[p] >= STATE_STATIC and dt > 0.0:
             for c in range(3):
                 xi[p, c] += wrel[p, c] * dt
@@ -169,7 +172,7 @@ def update_pairs_3d(pos, radii, lx, ly, lz, shear_offset, pi, pj, sc, nvec, rr, 
                 ft = kt * abar * math.sqrt(xi[p, 0] ** 2 + xi[p, 1] ** 2 + xi[p, 2] ** 2)
                 bound = (mu_s if state[p] == STATE_STATIC else mu_d) * fn
                 if ft > bound:
-                    state[p] = STATE_SLIDING
+                    state[p] = STATE_STATIC if reversing else STATE_SLIDING
                     scale = mu_d * fn / ft
                     for c in range(3):
                         xi[p, c] *= scale

@@ -44,11 +44,12 @@ from .stress import xy_stress
 
 # float parameters (prm); P_LZ is 3D's, P_MEASURE the box's area (2D) or volume (3D); the refactorisation rule's
 # factorisation cost P_FCOST and hard cap P_REFIT in PCG iterations, raised to the factor's own estimated cost and
-# a tenth of it where P_FPATTERN > 0 (3D); P_INCOMPLETE > 0: the incomplete factorisation, priced by its own work
+# a tenth of it where P_FPATTERN > 0 (3D); P_INCOMPLETE > 0: the incomplete factorisation, priced by its own work;
+# P_RESTICK > 0: reversing sliding contacts stick (Params.restick, implicit springs only)
 (P_LX, P_LY, P_LZ, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
  P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_LAG,
- P_INCOMPLETE) = range(29)
-N_PRM = 29
+ P_INCOMPLETE, P_RESTICK) = range(30)
+N_PRM = 30
 # integer parameters (iprm)
 I_CONTROL, I_MAXIT, I_STALLN = range(3)
 N_IPRM = 3
@@ -394,7 +395,7 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
         if st == ST_OK:
             worst = update_pairs(pos, radii, prm[P_LX], ly, sv[V_D], pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel,
                                  dt, prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT], prm[P_MUS],
-                                 prm[P_MUD], prm[P_TC], pc, mode, frep, fspring)
+                                 prm[P_MUD], prm[P_TC], pc, mode, frep, fspring, prm[P_RESTICK] > 0.0)
             remember_sliding_speed(state, wrel, prm, sv)
             st = end_step(worst, state, xi, dmax, landed, prm, sv)
         if st != ST_OK:

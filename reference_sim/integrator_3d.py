@@ -26,6 +26,7 @@ from .integrator import (
     P_LZ,
     P_MUD,
     P_MUS,
+    P_RESTICK,
     P_SD,
     P_TC,
     ST_CHUNK,
@@ -109,7 +110,8 @@ def run_steps_3d(pos, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc
         if st == ST_OK:
             worst = update_pairs_3d(pos, radii, prm[P_LX], ly, prm[P_LZ], sv[V_D], pi, pj, sc, nvec, rr, hh, kimg,
                                     state, xi, wrel, dt, prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT],
-                                    prm[P_MUS], prm[P_MUD], prm[P_TC], pc, mode, frep, fspring)
+                                    prm[P_MUS], prm[P_MUD], prm[P_TC], pc, mode, frep, fspring,
+                                    prm[P_RESTICK] > 0.0)
             remember_sliding_speed(state, wrel, prm, sv)
             st = end_step(worst, state, xi, dmax, landed, prm, sv)
         if st != ST_OK:

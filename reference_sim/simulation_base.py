@@ -226,7 +226,7 @@ class SimulationBase:
         self._update_pairs(self.pos, self.radii, *self.box, self.shear_offset, self.pi, self.pj, self.sc, self.nvec,
                            self.rr, self.hh, self.kimg, self.state, self.xi, self.wrel, 0.0, p.lub_max_gap,
                            p.lub_reduce_parameter, p.repulsive_length, self.kn, self.kt, p.mu, p.mu_d,
-                           p.contact_relaxation_time, self.pc, self.mode, self.frep, self.fspring)
+                           p.contact_relaxation_time, self.pc, self.mode, self.frep, self.fspring, False)
 
     def _solver_graph(self) -> tuple[int, np.ndarray, np.ndarray]:
         """Nodes and node pairs of the solver's block graph (2D: the particles and the candidate pairs)."""
@@ -282,6 +282,7 @@ class SimulationBase:
         prm[itg.P_IMPL] = p.spring_theta if p.integrator == "implicit_springs" else 0.0  # 0: Euler
         prm[itg.P_GROW] = p.dt_growth
         prm[itg.P_LAG] = 1.0 if p.dt_sliding == "previous" else 0.0
+        prm[itg.P_RESTICK] = 1.0 if p.restick and p.integrator == "implicit_springs" else 0.0
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0
         iprm[itg.I_MAXIT], iprm[itg.I_STALLN] = p.solver_max_iter, p.stall_steps
@@ -580,8 +581,10 @@ class SimulationBase:
                 cls._upgrade(arrays, meta)
             arrays["sv"] = np.concatenate([arrays["sv"], np.zeros(itg.N_SV - arrays["sv"].size)])  # grows at its end
             sim = cls.__new__(cls)
-            # spring_theta and preconditioner came after some version-5/6 checkpoints (theta 1, the thinned factor)
-            sim.params = Params(**{"spring_theta": 1.0, "preconditioner": "thinned", **meta["params"]})
+            # spring_theta, preconditioner and restick came after some version-5/6 checkpoints (theta 1, the
+            # thinned factor, LF-DEM's Coulomb law)
+            sim.params = Params(**{"spring_theta": 1.0, "preconditioner": "thinned", "restick": False,
+                                   **meta["params"]})
             for k, v in arrays.items():
                 setattr(sim, k, v)
             sim.chol = BlockCholesky.from_state(cls.DOF // 3 * int(sim.radii.shape[0]), chol)

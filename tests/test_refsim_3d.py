@@ -87,7 +87,7 @@ def test_dim3_run_writes_3d_frames_and_analyses(tmp_path):
 def test_dimension_checks():
     assert SimSpec(phi=0.55, stress=1.0).dimension == 2
     assert SimSpec(config=str(CASE_A3), stress=1.0).dimension == 3
-    assert SimSpec(config=str(CASE_A3), stress=1.0).params().integrator == "euler"
+    assert SimSpec(config=str(CASE_A3), stress=1.0).params().integrator == "implicit_springs"  # as in 2D
     # the spec key of a 2D run does not change with the dim field's existence
     assert "dim" not in SimSpec(phi=0.7, stress=1.0).as_dict()
     with pytest.raises(UsageError, match="disagrees with the 3D configuration"):

@@ -110,7 +110,7 @@ def test_dt_rule_takes_the_sliding_speed_of_the_step_it_is_asked_for(dt_sliding)
 
 
 @pytest.mark.parametrize("bad", [{"integrator": "rk4"}, {"dt_growth": 1.0}, {"dt_sliding": "next"},
-                                 {"preconditioner": "ilu"}, {"precond_drop": -1.0}])
+                                 {"preconditioner": "ilu"}, {"precond_drop": -1.0}, {"restick": "yes"}])
 def test_bad_scheme_parameters_are_rejected(bad):
     from reference_sim import Params
 
@@ -135,3 +135,62 @@ def test_lfdem_dt_rule_takes_the_current_sliding_speed_once_after_an_output():
     assert sim.time - t == pytest.approx(min(disp_max / max(umax, w_now), disp_max / gamma), rel=1e-12)
     assert sim.sv[itg.V_WPREV] >= 0.0
     check_dt_rule(sim, 10)
+
+
+def _coulomb_pair(dim: int):
+    """Two overlapping particles (reduced gap -2e-5) whose contact slides along a tangent t, its stretch at the
+    Coulomb bound; returns the simulation, t and the bound's stretch mu_d N / (kt abar)."""
+    from reference_sim.forces import STATE_SLIDING
+
+    if dim == 2:
+        from tests.reference_sim.test_analytic import sim_of, two_discs
+
+        cfg, n = two_discs(1.0, 1.4, -2e-5)
+        t = np.array([-n[1], n[0]])
+    else:
+        from tests.reference_sim.test_analytic_3d import sim_of, two_spheres, unit
+
+        n = unit(0.7, 1.1)
+        t = np.cross(n, [0.3, -0.5, 0.8])
+        t /= np.linalg.norm(t)
+        cfg = two_spheres(1.0, 1.4, -2e-5, n)
+    sim = sim_of(cfg)
+    abar = 1.2
+    bound = sim.params.mu_d * sim.kn * abar * abar * 2e-5 / (sim.kt * abar)
+    sim.xi[0] = 2.0 * bound * t
+    sim._update_pairs_static()
+    assert sim.state[0] == STATE_SLIDING and np.allclose(sim.xi[0], bound * t, rtol=1e-9)
+    return sim, t, bound
+
+
+def _slide(sim, w: np.ndarray, dt: float, restick: bool) -> None:
+    """One pair update at fixed positions with relative surface velocity ``w`` over ``dt``."""
+    p = sim.params
+    sim.wrel[0] = w
+    sim._update_pairs(sim.pos, sim.radii, *sim.box, sim.shear_offset, sim.pi, sim.pj, sim.sc, sim.nvec, sim.rr,
+                      sim.hh, sim.kimg, sim.state, sim.xi, sim.wrel, dt, p.lub_max_gap, p.lub_reduce_parameter,
+                      p.repulsive_length, sim.kn, sim.kt, p.mu, p.mu_d, p.contact_relaxation_time, sim.pc, sim.mode,
+                      sim.frep, sim.fspring, restick)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("restick", [False, True])
+def test_a_reversing_sliding_contact_resticks_under_implicit_springs(dim, restick):
+    """Coulomb's law on the pair update: a sliding contact moved against its stretch by three bounds in one step
+    (trial stretch -2 bounds) slides the other way under Euler, LF-DEM's law (restick False), and sticks at the
+    bound under implicit springs (True); moved on along its stretch it slides, moved back within the bound it
+    sticks, either way."""
+    from reference_sim.forces import STATE_SLIDING, STATE_STATIC
+
+    dt = 1e-3
+    sim, t, bound = _coulomb_pair(dim)
+    _slide(sim, -3.0 * bound / dt * t, dt, restick)
+    assert sim.state[0] == (STATE_STATIC if restick else STATE_SLIDING)
+    assert np.allclose(sim.xi[0], -bound * t, rtol=1e-9)  # at the bound, reversed, in both laws
+    sim, t, bound = _coulomb_pair(dim)
+    _slide(sim, 0.5 * bound / dt * t, dt, restick)
+    assert sim.state[0] == STATE_SLIDING and np.allclose(sim.xi[0], bound * t, rtol=1e-9)
+    sim, t, bound = _coulomb_pair(dim)
+    _slide(sim, -0.5 * bound / dt * t, dt, restick)
+    assert sim.state[0] == STATE_STATIC and np.allclose(sim.xi[0], 0.5 * bound * t, rtol=1e-9)
+

@@ -65,7 +65,7 @@ def test_implicit_springs_are_the_3d_spring_jacobian(a1, a2, sliding):
     update_pairs_3d(pos, sim.radii, sim.lx, sim.ly, sim.lz, 0.0, sim.pi, sim.pj, sim.sc, sim.nvec, sim.rr, sim.hh,
                     sim.kimg, sim.state, sim.xi, sim.wrel, dt, p.lub_max_gap, p.lub_reduce_parameter,
                     p.repulsive_length, sim.kn, sim.kt, p.mu, p.mu_d, p.contact_relaxation_time, sim.pc, sim.mode,
-                    sim.frep, sim.fspring)
+                    sim.frep, sim.fspring, False)
     df = _contact_loads(sim, pos) - f0
     kq = k_dt @ q
     if sliding:

@@ -13,12 +13,13 @@ import pytest
 
 
 @pytest.mark.slow
-def test_phi055_sigma10_to_strain_2_is_stable():
+@pytest.mark.parametrize("integrator", ["implicit_springs", "euler"])
+def test_phi055_sigma10_to_strain_2_is_stable(integrator):
     from reference_sim import Params, Simulation3D, random_configuration_3d
 
     n = 200
     sim = Simulation3D(random_configuration_3d(n, 0.55, seed=1),
-                       Params.preset("paper", control="stress", target=10.0, integrator="euler"))
+                       Params.preset("paper", control="stress", target=10.0, integrator=integrator))
     t = time.process_time()
     visc, z, worst = [], [], 0.0
     for snap in sim.run(strain=2.0, output_strain=0.05):
@@ -30,7 +31,8 @@ def test_phi055_sigma10_to_strain_2_is_stable():
             visc.append(snap.viscosity)
             z.append(2.0 * snap.contact_counts["total"] / n)
     cpu = time.process_time() - t
-    print(f"\nN {n}, phi 0.55, sigma 10: {sim.step} steps to strain 2, CPU {cpu:.0f} s ({sim.step / cpu:.0f} steps/s); "
+    print(f"\n{integrator}, N {n}, phi 0.55, sigma 10: {sim.step} steps to strain 2, CPU {cpu:.0f} s "
+          f"({sim.step / cpu:.0f} steps/s); "
           f"strain 0.5-2: viscosity {np.mean(visc):.0f} ({min(visc):.0f}-{max(visc):.0f}), z {np.mean(z):.2f}, "
           f"max overlap {worst:.4f} a; {sim.stats}")
     assert sim.strain == pytest.approx(2.0, abs=1e-12)

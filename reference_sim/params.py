@@ -37,7 +37,8 @@ class Params:
     spring_theta: float = 0.75  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
     dt_growth: float = 1.5  # implicit_springs: a step is at most this factor longer than the previous one
     dt_sliding: str = "current"  # sliding speed in the dt rule: this step's (current) | last step's (previous, LF-DEM)
-    restick: bool = True  # implicit_springs: a sliding contact reversing past the Coulomb bound in one step sticks
+    restick: bool | None = None  # implicit_springs: a sliding contact reversing past the Coulomb bound in a step
+    # sticks; None: in 3D only (it corrects 3D's flip-flopping sliding contacts; in 2D it cost accuracy at sigma 1)
     kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
     kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress
     kn_min: float = 100.0  # lower bound of kn in the proportional and adaptive modes
@@ -62,8 +63,8 @@ class Params:
             raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {self.integrator!r}")
         if self.dt_sliding not in _DT_SLIDING:
             raise ValueError(f"dt_sliding must be one of {_DT_SLIDING}, got {self.dt_sliding!r}")
-        if not isinstance(self.restick, bool):
-            raise ValueError(f"restick must be true or false, got {self.restick!r}")
+        if self.restick is not None and not isinstance(self.restick, bool):
+            raise ValueError(f"restick must be true, false or unset (3D only), got {self.restick!r}")
         if not 0.5 <= self.spring_theta <= 1.0:
             raise ValueError("spring_theta must lie in [0.5, 1] (0.5: trapezoidal springs, 1: backward Euler)")
         if not self.dt_growth > 1.0:

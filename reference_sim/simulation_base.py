@@ -282,7 +282,8 @@ class SimulationBase:
         prm[itg.P_IMPL] = p.spring_theta if p.integrator == "implicit_springs" else 0.0  # 0: Euler
         prm[itg.P_GROW] = p.dt_growth
         prm[itg.P_LAG] = 1.0 if p.dt_sliding == "previous" else 0.0
-        prm[itg.P_RESTICK] = 1.0 if p.restick and p.integrator == "implicit_springs" else 0.0
+        restick = self.DIM == 3 if p.restick is None else p.restick
+        prm[itg.P_RESTICK] = 1.0 if restick and p.integrator == "implicit_springs" else 0.0
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0
         iprm[itg.I_MAXIT], iprm[itg.I_STALLN] = p.solver_max_iter, p.stall_steps

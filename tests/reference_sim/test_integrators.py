@@ -194,3 +194,17 @@ def test_a_reversing_sliding_contact_resticks_under_implicit_springs(dim, restic
     _slide(sim, -0.5 * bound / dt * t, dt, restick)
     assert sim.state[0] == STATE_STATIC and np.allclose(sim.xi[0], 0.5 * bound * t, rtol=1e-9)
 
+
+
+def test_restick_defaults_to_3d_only():
+    """Unset, re-sticking is on for spheres and off for discs (where it cost accuracy at sigma = 1), and never
+    under Euler; set, it applies in both dimensions."""
+    from reference_sim import Params, Simulation, Simulation3D, random_configuration, random_configuration_3d
+    from reference_sim import integrator as itg
+
+    discs, spheres = random_configuration(20, 0.5, seed=0), random_configuration_3d(40, 0.2, seed=0)
+    for kw, flat, deep in [({}, 0.0, 1.0), ({"restick": True}, 1.0, 1.0), ({"restick": False}, 0.0, 0.0),
+                           ({"integrator": "euler", "restick": True}, 0.0, 0.0)]:
+        p = Params.preset("lfdem", control="stress", target=1.0, **kw)
+        assert Simulation(discs, p)._prm()[0][itg.P_RESTICK] == flat
+        assert Simulation3D(spheres, p)._prm()[0][itg.P_RESTICK] == deep

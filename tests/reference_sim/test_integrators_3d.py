@@ -82,16 +82,17 @@ def test_implicit_springs_are_the_3d_spring_jacobian(a1, a2, sliding):
     assert np.all(np.linalg.eigvalsh(k_dt) >= -1e-15)  # positive semi-definite
 
 
-def test_monolayer_is_the_2d_implicit_springs_step_for_step(validation_dir):
+@pytest.mark.parametrize("restick", [False, True])
+def test_monolayer_is_the_2d_implicit_springs_step_for_step(validation_dir, restick):
     """Spheres in one plane under the default scheme reproduce the 2D implicit-springs run step for step (oracle
     case e, rate control, 32 contacts by strain 0.05): the same step lengths over strain 0.02-0.05 (and the
     implicit rule's dt_a), positions and stresses; PCG at 1e-10, so that the comparison is of the schemes, not of
-    the solves."""
+    the solves. Re-sticking (the 3D default, off by default in 2D) set alike in both."""
     from reference_sim import Simulation, Simulation3D, read_lfdem_config
     from reference_sim import integrator as itg
 
     cfg = read_lfdem_config(validation_dir / CASE_E)
-    p = params(control="rate", target=1.0, repulsive_length=0.05, solver_tol=1e-10)
+    p = params(control="rate", target=1.0, repulsive_length=0.05, solver_tol=1e-10, restick=restick)
     assert p.integrator == "implicit_springs" and p.spring_theta < 1.0
     flat, deep = Simulation(cfg, p), Simulation3D(monolayer(cfg), p)
     for sim in (flat, deep):

@@ -24,22 +24,21 @@ REFERENCE = {"integrator": "euler", "disp_max": 1e-3 / 16, "solver_tol": 1e-10}
 EULER = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 6.3e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 1.3e-4, tol 1e-10 (convergence check)", {**REFERENCE, "disp_max": 1e-3 / 8}),
-    ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6 (the `--dim 3` default before re-sticking)",
-     {"integrator": "euler"}),
+    ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6", {"integrator": "euler"}),
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, tol 1e-4", {"integrator": "euler", "solver_tol": 1e-4}),
     ("euler, tol 1e-3", {"integrator": "euler", "solver_tol": 1e-3}),
     ("euler, the thinned exact factor (the preconditioner before the incomplete one)",
      {"integrator": "euler", "preconditioner": "thinned"}),
 ]
-IMPLICIT = [  # the defaults (also of --dim 3): implicit springs, re-sticking, PCG tol 1e-3 (Params.pcg_tol)
-    ("**defaults** (implicit_springs, re-sticking, disp_max 1e-3, tol 1e-3)", {"integrator": "implicit_springs"}),
-    ("implicit_springs without re-sticking (LF-DEM's Coulomb law; the previous defaults)",
-     {"integrator": "implicit_springs", "restick": False}),
-    ("implicit_springs, disp_max 7e-4", {"integrator": "implicit_springs", "disp_max": 7e-4}),
+IMPLICIT = [  # the defaults (also of --dim 3): implicit springs, stiff across the slip, re-sticking, PCG tol 1e-3
+    ("**defaults** (implicit_springs, disp_max 1e-3, tol 1e-3)", {"integrator": "implicit_springs"}),
+    ("implicit_springs without re-sticking", {"integrator": "implicit_springs", "restick": False}),
     ("implicit_springs, disp_max 5e-4", {"integrator": "implicit_springs", "disp_max": 5e-4}),
+    ("implicit_springs, disp_max 1.5e-3", {"integrator": "implicit_springs", "disp_max": 1.5e-3}),
     ("implicit_springs, disp_max 2e-3", {"integrator": "implicit_springs", "disp_max": 2e-3}),
     ("implicit_springs, tol 1e-6", {"integrator": "implicit_springs", "solver_tol": 1e-6}),
+    ("implicit_springs, tol 1e-2", {"integrator": "implicit_springs", "solver_tol": 1e-2}),
     ("implicit_springs, theta 1 (backward Euler springs)", {"integrator": "implicit_springs", "spring_theta": 1.0}),
     ("implicit_springs, the thinned exact factor", {"integrator": "implicit_springs", "preconditioner": "thinned"}),
 ]

@@ -13,6 +13,12 @@ from numba import njit
 
 from .neighbours import interaction_range, pair_vector
 from .resistance import (
+    C_GS,
+    C_GSI,
+    C_GSJ,
+    C_SX,
+    C_SY,
+    C_SZ,
     C_XA,
     C_XG,
     C_YA,
@@ -27,6 +33,7 @@ from .resistance import (
     MODE_CONTACT,
     MODE_LUB,
     MODE_NONE,
+    N_STEP,
     step_coefficients,
 )
 
@@ -230,7 +237,7 @@ def relative_surface_velocity(pos, radii, ly, gamma, pi, pj, nvec, kimg, state, 
 
 
 @njit(cache=True)
-def implicit_springs(radii, pi, pj, state, mode, pc, kn, kt, dt, out):
+def implicit_springs(radii, pi, pj, state, mode, pc, kn, kt, dt, xi, out):
     """``out`` = ``pc`` plus the contact springs' stiffness times ``dt``, as extra dashpot coefficients.
 
     Linearly implicit springs: solving (R + dt K) q = F(x) instead of R q = F(x) evaluates the spring forces at
@@ -240,9 +247,15 @@ def implicit_springs(radii, pi, pj, state, mode, pc, kn, kt, dt, out):
     w = t.(u_j - u_i) - (a_i Omega_i + a_j Omega_j), t = e_z x n, the relative surface velocity. In the
     resistance parametrisation that is XA += kn abar dt, YA += kt abar dt, YB11 -= kt abar a_i dt,
     YB21 -= kt abar a_j dt, YC11 += kt abar a_i^2 dt, YC12 += kt abar a_i a_j dt, YC22 += kt abar a_j^2 dt.
-    Sliding contacts keep only the normal term (their tangential force is the Coulomb bound).
+    Sliding contacts keep the normal term; their tangential force is the Coulomb bound, whose magnitude is fixed,
+    so in 2D (a tangent line) nothing else. In 3D (``xi`` with 3 components) its direction s = xi/|xi| turns with
+    the slip: d(mu N s) = kt abar (I - s s) w dt at the bound, the static stiffness across s. Those contacts take
+    the static increments here and carry g = kt abar dt and s in the extra columns (C_GS, C_SX..C_SZ), whose
+    rank-one term g (s . w)^2 the 3D assembly, loads and stresses subtract.
     """
-    out[:, :] = pc
+    out[:, :N_STEP] = pc
+    out[:, N_STEP:] = 0.0
+    across = xi.shape[1] == 3
     for p in range(pi.shape[0]):
         if mode[p] != MODE_CONTACT:
             continue
@@ -250,7 +263,18 @@ def implicit_springs(radii, pi, pj, state, mode, pc, kn, kt, dt, out):
         aj = radii[pj[p]]
         abar = 0.5 * (ai + aj)
         out[p, C_XA] += kn * abar * dt
-        if state[p] == STATE_STATIC:
+        sliding = False
+        if across and state[p] == STATE_SLIDING:
+            size = math.sqrt(xi[p, 0] ** 2 + xi[p, 1] ** 2 + xi[p, 2] ** 2)
+            if size > 0.0:
+                sliding = True
+                out[p, C_GS] = kt * abar * dt
+                out[p, C_GSI] = kt * abar * dt * ai
+                out[p, C_GSJ] = kt * abar * dt * aj
+                out[p, C_SX] = xi[p, 0] / size
+                out[p, C_SY] = xi[p, 1] / size
+                out[p, C_SZ] = xi[p, 2] / size
+        if state[p] == STATE_STATIC or sliding:
             g = kt * abar * dt
             out[p, C_YA] += g
             out[p, C_YB11] -= g * ai

@@ -90,11 +90,12 @@ def factor_cost_estimate(work, n_off, pcolptr):
 
 
 @njit(cache=True)
-def solve_coefficients(radii, pi, pj, state, mode, pc, pce, prm, sv):
+def solve_coefficients(radii, pi, pj, state, mode, pc, pce, xi, prm, sv):
     """The pair coefficients of the step's matrix and loads: ``pc`` under Euler and on the first implicit step,
     else ``pce`` = pc plus theta dt K for the dt the matrix assumes (sv[V_DTA])."""
     if prm[P_IMPL] > 0.0 and sv[V_DTA] > 0.0:
-        implicit_springs(radii, pi, pj, state, mode, pc, prm[P_KN], prm[P_KT], sv[V_DTA] * prm[P_IMPL], pce)
+        implicit_springs(radii, pi, pj, state, mode, pc, prm[P_KN], prm[P_KT], sv[V_DTA] * prm[P_IMPL], xi,
+                         pce)
         return pce
     return pc
 
@@ -375,7 +376,7 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
     for _ in range(max_steps):
         if sv[V_STRAIN] >= strain_stop:
             return ST_OUTPUT
-        pcs = solve_coefficients(radii, pi, pj, state, mode, pc, pce, prm, sv)
+        pcs = solve_coefficients(radii, pi, pj, state, mode, pc, pce, xi, prm, sv)
         assemble(radii, prm[P_SD], pi, pj, nvec, pcs, mode, iperm, slot, trans, diag, off)
         loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, fl)
         st = solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr,

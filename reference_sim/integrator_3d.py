@@ -94,7 +94,7 @@ def run_steps_3d(pos, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc
     for _ in range(max_steps):
         if sv[V_STRAIN] >= strain_stop:
             return ST_OUTPUT
-        pcs = solve_coefficients(radii, pi, pj, state, mode, pc, pce, prm, sv)
+        pcs = solve_coefficients(radii, pi, pj, state, mode, pc, pce, xi, prm, sv)
         assemble_3d(radii, prm[P_SD], pi, pj, nvec, pcs, mode, iperm, slot, trans, diag, off)
         loads_3d(radii, pi, pj, nvec, rr, pcs, mode, frep, fspring, fl)
         st = solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr,

@@ -20,6 +20,12 @@ N_STATIC = 21
 N_STEP = 15
 (C_XA, C_YA, C_YB11, C_YB21, C_YC11, C_YC12, C_YC22, C_XG, C_YG, C_YH1, C_YH2,
  C_YMA, C_YMB, C_XMS, C_YMS) = range(N_STEP)
+# The step's workspace copy (pce, forces.implicit_springs) has N_WORK columns: in 3D a sliding contact's tangential
+# stiffness across its friction direction, g = kt abar theta dt (C_GS), g a_i and g a_j (C_GSI, C_GSJ), and that
+# direction s, unit in the tangent plane (C_SX, C_SY, C_SZ). pc itself (N_STEP columns) has none, so the outputs
+# never see them.
+C_GS, C_GSI, C_GSJ, C_SX, C_SY, C_SZ = range(N_STEP, N_STEP + 6)
+N_WORK = N_STEP + 6
 
 MODE_NONE = 0  # beyond the interaction range
 MODE_LUB = 1  # lubricated: a_i + a_j < r < r_c

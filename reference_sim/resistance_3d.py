@@ -17,7 +17,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .resistance import C_XA, C_YA, C_YB11, C_YB21, C_YC11, C_YC12, C_YC22, MODE_NONE
+from .resistance import (
+    C_GS,
+    C_GSI,
+    C_GSJ,
+    C_SX,
+    C_SY,
+    C_SZ,
+    C_XA,
+    C_YA,
+    C_YB11,
+    C_YB21,
+    C_YC11,
+    C_YC12,
+    C_YC22,
+    MODE_NONE,
+)
 
 
 def solver_pairs(n: int, pi: np.ndarray, pj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -54,6 +69,38 @@ def _add_eps(blk, s, nx, ny, nz):
     blk[1, 2] += s * nx
     blk[2, 0] += s * ny
     blk[2, 1] -= s * nx
+
+
+@njit(cache=True, inline="always")
+def _add_outer(blk, c, a0, a1, a2, b0, b1, b2, transposed):
+    """blk += c a b^T, or c b a^T for a block stored transposed."""
+    a = (a0, a1, a2)
+    b = (b0, b1, b2)
+    for r in range(3):
+        for k in range(3):
+            blk[r, k] += c * (b[r] * a[k] if transposed else a[r] * b[k])
+
+
+@njit(cache=True, inline="always")
+def _subtract_along_slip(p, i, j, q0, pc, nx, ny, nz, didx, slot, trans, diag, off):
+    """R -= g v v^T for a sliding contact p, whose static tangential stiffness forces.implicit_springs added in
+    full: what stays is the stiffness across its friction direction s. v . q = s . w, the slip along s:
+    v = -s on U_i, s on U_j, a_i c on Omega_i, a_j c on Omega_j, c = s x n (g a_i, g a_j in C_GSI, C_GSJ)."""
+    g = pc[p, C_GS]
+    gi = pc[p, C_GSI]
+    gj = pc[p, C_GSJ]
+    sx, sy, sz = pc[p, C_SX], pc[p, C_SY], pc[p, C_SZ]
+    cx, cy, cz = sy * nz - sz * ny, sz * nx - sx * nz, sx * ny - sy * nx
+    _add_outer(diag[didx[2 * i]], -g, sx, sy, sz, sx, sy, sz, False)
+    _add_outer(diag[didx[2 * j]], -g, sx, sy, sz, sx, sy, sz, False)
+    _add_outer(diag[didx[2 * i + 1]], -gi * gi / g, cx, cy, cz, cx, cy, cz, False)
+    _add_outer(diag[didx[2 * j + 1]], -gj * gj / g, cx, cy, cz, cx, cy, cz, False)
+    _add_outer(off[slot[i]], gi, sx, sy, sz, cx, cy, cz, trans[i])  # R[t_i, r_i] -= g (-s)(a_i c)^T
+    _add_outer(off[slot[j]], -gj, sx, sy, sz, cx, cy, cz, trans[j])  # R[t_j, r_j] -= g s (a_j c)^T
+    _add_outer(off[slot[q0]], g, sx, sy, sz, sx, sy, sz, trans[q0])  # R[t_i, t_j] -= g (-s) s^T
+    _add_outer(off[slot[q0 + 1]], gj, sx, sy, sz, cx, cy, cz, trans[q0 + 1])  # R[t_i, r_j] -= g (-s)(a_j c)^T
+    _add_outer(off[slot[q0 + 2]], -gi, cx, cy, cz, sx, sy, sz, trans[q0 + 2])  # R[r_i, t_j] -= g (a_i c) s^T
+    _add_outer(off[slot[q0 + 3]], -gi * gj / g, cx, cy, cz, cx, cy, cz, trans[q0 + 3])  # R[r_i, r_j]
 
 
 @njit(cache=True)
@@ -102,3 +149,5 @@ def assemble_3d(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag
         _add_eps(off[slot[q0 + 1]], -yb21 if not trans[q0 + 1] else yb21, nx, ny, nz)
         _add_eps(off[slot[q0 + 2]], -yb11 if not trans[q0 + 2] else yb11, nx, ny, nz)
         _add_sym(off[slot[q0 + 3]], 0.0, pc[p, C_YC12], nx, ny, nz)
+        if pc.shape[1] > C_GS and pc[p, C_GS] > 0.0:
+            _subtract_along_slip(p, i, j, q0, pc, nx, ny, nz, didx, slot, trans, diag, off)

@@ -25,7 +25,7 @@ from . import integrator as itg
 from .forces import G_CONT, G_DASH, G_HYDRO, G_REP, STATE_FRICTIONLESS, STATE_SLIDING, STATE_STATIC
 from .neighbours import interaction_range
 from .params import Params
-from .resistance import MODE_CONTACT, N_STEP, static_table
+from .resistance import MODE_CONTACT, N_STEP, N_WORK, static_table
 from .solver import BlockCholesky
 
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
@@ -216,7 +216,7 @@ class SimulationBase:
         self.xi = np.zeros((m, self.DIM))
         self.wrel = np.zeros((m, self.DIM))
         self.pc = np.zeros((m, N_STEP))
-        self.pce = np.zeros((m, N_STEP))  # pc with the implicit springs of the step (a workspace)
+        self.pce = np.zeros((m, N_WORK))  # pc with the implicit springs of the step (a workspace)
         self.mode = np.zeros(m, np.int8)
         self.frep = np.zeros(m)
         self.fspring = np.zeros((m, 2 * self.DIM))  # normal-spring force on i, tangential force on i
@@ -594,7 +594,7 @@ class SimulationBase:
         sim._n_at_order = int(meta["n_at_order"])
         sim._steps_at_snapshot = int(meta["steps_at_snapshot"])
         sim._derived()
-        sim.pce = np.zeros_like(sim.pc)
+        sim.pce = np.zeros((sim.pc.shape[0], N_WORK))
         return sim
 
     def configuration(self) -> Any:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .forces_3d import along_slip_force
 from .resistance import C_XA, C_XG, C_XMS, C_YA, C_YB11, C_YB21, C_YG, C_YMA, C_YMB, C_YMS, MODE_CONTACT, MODE_LUB
 
 N_COMP = 6  # (xx, xy, yy, xz, yz, zz)
@@ -95,6 +96,12 @@ def _contact_pair_3d(p, i, j, pos, ly, nvec, rr, kimg, pc, fspring, with_spring,
     fx -= ny * oz - nz * oy
     fy -= nz * ox - nx * oz
     fz -= nx * oy - ny * ox
+    spin = -0.5 * gamma_aff
+    gx, gy, gz = along_slip_force(pc, p, nx, ny, nz, dvx, dvy, dvz, q[6 * i + 3], q[6 * i + 4], q[6 * i + 5] + spin,
+                                  q[6 * j + 3], q[6 * j + 4], q[6 * j + 5] + spin)
+    fx += gx
+    fy += gy
+    fz += gz
     if with_spring:
         fx += fspring[p, 0] + fspring[p, 3]
         fy += fspring[p, 1] + fspring[p, 4]

@@ -82,7 +82,7 @@ def _solve_coefficients(sim) -> np.ndarray:
         return sim.pc
     out = np.empty_like(sim.pc)
     implicit_springs(sim.radii, sim.pi, sim.pj, sim.state, sim.mode, sim.pc, sim.kn, sim.kt,
-                     sim.params.spring_theta * dt, out)
+                     sim.params.spring_theta * dt, sim.xi, out)
     return out
 
 
@@ -245,7 +245,7 @@ def test_implicit_springs_are_the_spring_jacobian(a1, a2, sliding):
     q = np.random.default_rng(3).standard_normal(6)
     dt = 1e-9
     pce = np.empty_like(sim.pc)
-    implicit_springs(sim.radii, sim.pi, sim.pj, sim.state, sim.mode, sim.pc, sim.kn, sim.kt, 1.0, pce)
+    implicit_springs(sim.radii, sim.pi, sim.pj, sim.state, sim.mode, sim.pc, sim.kn, sim.kt, 1.0, sim.xi, pce)
     k_dt = (matrix(sim, pce) - matrix(sim)) * dt  # K at dt = 1 (entries ~ kn), scaled
     f0 = _contact_loads(sim, sim.pos)
     vel = q.reshape(2, 3)[:, :2].copy()

@@ -30,28 +30,39 @@ def _contact_loads(sim, pos):
     return fl[G_CONT]
 
 
-@pytest.mark.parametrize("a1,a2", [(1.0, 1.0), (1.0, 1.4)])
-@pytest.mark.parametrize("sliding", [False, True])
-def test_implicit_springs_are_the_3d_spring_jacobian(a1, a2, sliding):
-    """dt K (the 12 x 12 matrix with implicit_springs' coefficients minus the plain one) equals minus the change of
-    the spring loads when the 3D pair update (update_pairs_3d: stretch increment, geometry, Coulomb law) moves the
-    spheres by q dt, q random in all 12 velocities and spins: finite differences, along a general direction."""
+def _loaded_pair(a1, a2, sliding):
+    """Two spheres in contact (reduced gap -2e-5) whose tangential spring lies inside (static) or beyond
+    (sliding, then on the bound mu N / (kt abar)) the Coulomb cone, along a general tangent; returns the
+    simulation, n and the step workspace with implicit_springs' coefficients at theta dt = ``dt``."""
     from reference_sim import Simulation3D
     from reference_sim.forces import STATE_SLIDING, STATE_STATIC, implicit_springs
-    from reference_sim.forces_3d import relative_surface_velocity_3d, update_pairs_3d
+    from reference_sim.resistance import N_WORK
 
     n = unit(0.7, 1.1)
     t = np.cross(n, [0.3, -0.5, 0.8])
     t /= np.linalg.norm(t)
     abar = 0.5 * (a1 + a2)
     sim = Simulation3D(two_spheres(a1, a2, -2e-5, n), params(control="rate", target=1.0))
-    sim.xi[0] = 1e-6 * t  # a loaded tangential spring inside (static) or beyond (sliding) the Coulomb cone
-    if sliding:
-        sim.xi[0] = 2.0 * (sim.kn / sim.kt) * 2e-5 * abar * t  # twice the bound mu N / (kt abar)
+    sim.xi[0] = (2.0 * (sim.kn / sim.kt) * 2e-5 * abar if sliding else 1e-6) * t  # twice the bound, or well inside
     sim._update_pairs_static()
     assert sim.state[0] == (STATE_SLIDING if sliding else STATE_STATIC)
-    pce = np.empty_like(sim.pc)
-    implicit_springs(sim.radii, sim.pi, sim.pj, sim.state, sim.mode, sim.pc, sim.kn, sim.kt, 1.0, pce)
+    pce = np.empty((sim.pc.shape[0], N_WORK))
+    implicit_springs(sim.radii, sim.pi, sim.pj, sim.state, sim.mode, sim.pc, sim.kn, sim.kt, 1.0, sim.xi, pce)
+    return sim, n, pce
+
+
+@pytest.mark.parametrize("a1,a2", [(1.0, 1.0), (1.0, 1.4)])
+@pytest.mark.parametrize("sliding", [False, True])
+def test_implicit_springs_are_the_3d_spring_jacobian(a1, a2, sliding):
+    """dt K (the 12 x 12 matrix with implicit_springs' coefficients minus the plain one) equals minus the change of
+    the spring loads when the 3D pair update (update_pairs_3d: stretch increment, geometry, Coulomb law) moves the
+    spheres by q dt, q random in all 12 velocities and spins: finite differences, along a general direction. A
+    sliding contact's force stays on the bound, so K has no tangential stiffness along its direction s but the
+    static one across it (s turns with the slip); the bound's growth with N is left out."""
+    from reference_sim.forces_3d import relative_surface_velocity_3d, update_pairs_3d
+
+    sim, n, pce = _loaded_pair(a1, a2, sliding)
+    s = sim.xi[0] / np.linalg.norm(sim.xi[0])
     dt = 1e-9
     k_dt = (matrix_3d(types.SimpleNamespace(**{**vars(sim), "pc": pce, "n": sim.n})) - matrix_3d(sim)) * dt
     q = np.random.default_rng(3).standard_normal(12)
@@ -69,17 +80,55 @@ def test_implicit_springs_are_the_3d_spring_jacobian(a1, a2, sliding):
     df = _contact_loads(sim, pos) - f0
     kq = k_dt @ q
     if sliding:
-        # only the normal spring: no tangential translation stiffness and no torques
-        perp = np.eye(3) - np.outer(n, n)
-        assert np.abs(perp @ k_dt[0:3, 0:3] @ perp).max() <= 1e-12 * np.abs(k_dt).max()
-        assert np.all(k_dt[3:6] == 0.0) and np.all(k_dt[9:12] == 0.0)
-        assert abs(n @ (df[0:3] + kq[0:3])) <= 1e-3 * abs(n @ kq[0:3])
+        along = s @ df[0:3]  # the bound's growth with N, along s: left out of K
+        assert abs(s @ kq[0:3]) <= 1e-12 * np.abs(kq).max() and abs(along) > 0.1 * np.abs(kq[0:3]).max()
+        growth = np.concatenate([along * s, a1 * np.cross(n, along * s), -along * s, a2 * np.cross(n, along * s)])
+        assert np.linalg.norm(df - growth + kq) <= 1e-3 * np.linalg.norm(kq)
+        assert abs(np.cross(n, s) @ kq[0:3]) > 0.1 * np.abs(kq[0:3]).max()  # the stiffness across s
     else:
         # the geometric stiffness (rotation of n under the load N, N / (kn r) ~ 1e-5) is left out
         assert np.linalg.norm(df + kq) <= 1e-3 * np.linalg.norm(kq)
-        assert np.abs(kq[3:6]).max() > 1e-3 * np.abs(kq).max()  # the torques take part
+    assert np.abs(kq[3:6]).max() > 1e-3 * np.abs(kq).max()  # the torques take part
     assert np.allclose(k_dt, k_dt.T, atol=1e-15)
     assert np.all(np.linalg.eigvalsh(k_dt) >= -1e-15)  # positive semi-definite
+
+
+@pytest.mark.parametrize("sliding", [False, True])
+def test_implicit_springs_loads_and_stresses_see_the_assembled_stiffness(sliding):
+    """The step's affine dashpot load and contact stresslet with implicit_springs' coefficients differ from the
+    plain ones by exactly what the assembled K gives: the load by -K v_aff (v_aff the affine motion, U = y e_x and
+    Omega = -e_z/2 at unit rate), the stresslet by sym(d, F_i) with F_i = -[K (q + gamma v_aff)]_i for random
+    non-affine velocities q, at gamma 0 and 1. For a sliding contact this checks the rank-one term taken back
+    along s in the assembly, the loads and the stresses alike."""
+    from reference_sim.forces import G_DASH
+    from reference_sim.forces_3d import loads_3d
+    from reference_sim.stress_3d import contact_stress_3d
+
+    sim, n, pce = _loaded_pair(1.0, 1.4, sliding)
+    k = matrix_3d(types.SimpleNamespace(**{**vars(sim), "pc": pce, "n": sim.n})) - matrix_3d(sim)
+    v_aff = np.zeros(12)
+    v_aff[[0, 6]] = sim.pos[:, 1]
+    v_aff[[5, 11]] = -0.5
+
+    def dash_load(pc):
+        out = np.zeros((4, 12))
+        loads_3d(sim.radii, sim.pi, sim.pj, sim.nvec, sim.rr, pc, sim.mode, sim.frep, sim.fspring, out)
+        return out[G_DASH]
+
+    assert np.allclose(dash_load(pce) - dash_load(sim.pc), -k @ v_aff, rtol=0, atol=1e-12 * np.abs(k).max())
+    q = np.random.default_rng(1).standard_normal(12)
+    d = sim.rr[0] * sim.nvec[0]
+    for gamma in (0.0, 1.0):
+        parts = []
+        for pc in (pce, sim.pc):
+            out = np.zeros(6)
+            contact_stress_3d(sim.pos, sim.ly, sim.pi, sim.pj, sim.nvec, sim.rr, sim.kimg, pc, sim.mode,
+                              sim.fspring, False, q, gamma, out)
+            parts.append(out)
+        f = -(k @ (q + gamma * v_aff))[0:3]
+        sym = 0.5 * (np.outer(d, f) + np.outer(f, d))
+        expected = sym[[0, 0, 1, 0, 1, 2], [0, 1, 1, 2, 2, 2]]  # xx, xy, yy, xz, yz, zz
+        assert np.allclose(parts[0] - parts[1], expected, rtol=1e-10, atol=1e-12 * np.abs(k).max())
 
 
 @pytest.mark.parametrize("restick", [False, True])

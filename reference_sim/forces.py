@@ -13,12 +13,6 @@ from numba import njit
 
 from .neighbours import interaction_range, pair_vector
 from .resistance import (
-    C_GS,
-    C_GSI,
-    C_GSJ,
-    C_SX,
-    C_SY,
-    C_SZ,
     C_XA,
     C_XG,
     C_YA,
@@ -34,6 +28,7 @@ from .resistance import (
     MODE_LUB,
     MODE_NONE,
     N_STEP,
+    set_slip_stiffness,
     step_coefficients,
 )
 
@@ -250,7 +245,7 @@ def implicit_springs(radii, pi, pj, state, mode, pc, kn, kt, dt, xi, out):
     Sliding contacts keep the normal term; their tangential force is the Coulomb bound, whose magnitude is fixed,
     so in 2D (a tangent line) nothing else. In 3D (``xi`` with 3 components) its direction s = xi/|xi| turns with
     the slip: d(mu N s) = kt abar (I - s s) w dt at the bound, the static stiffness across s. Those contacts take
-    the static increments here and carry g = kt abar dt and s in the extra columns (C_GS, C_SX..C_SZ), whose
+    the static increments here and carry g = kt abar dt and s in the extra columns (set_slip_stiffness), whose
     rank-one term g (s . w)^2 the 3D assembly, loads and stresses subtract.
     """
     out[:, :N_STEP] = pc
@@ -268,12 +263,7 @@ def implicit_springs(radii, pi, pj, state, mode, pc, kn, kt, dt, xi, out):
             size = math.sqrt(xi[p, 0] ** 2 + xi[p, 1] ** 2 + xi[p, 2] ** 2)
             if size > 0.0:
                 sliding = True
-                out[p, C_GS] = kt * abar * dt
-                out[p, C_GSI] = kt * abar * dt * ai
-                out[p, C_GSJ] = kt * abar * dt * aj
-                out[p, C_SX] = xi[p, 0] / size
-                out[p, C_SY] = xi[p, 1] / size
-                out[p, C_SZ] = xi[p, 2] / size
+                set_slip_stiffness(out, p, kt * abar * dt, ai, aj, xi[p, 0] / size, xi[p, 1] / size, xi[p, 2] / size)
         if state[p] == STATE_STATIC or sliding:
             g = kt * abar * dt
             out[p, C_YA] += g

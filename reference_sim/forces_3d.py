@@ -25,12 +25,6 @@ from .forces import (
 from .neighbours import interaction_range
 from .neighbours_3d import pair_vector_3d
 from .resistance import (
-    C_GS,
-    C_GSI,
-    C_GSJ,
-    C_SX,
-    C_SY,
-    C_SZ,
     C_XA,
     C_XG,
     C_YA,
@@ -42,6 +36,7 @@ from .resistance import (
     MODE_CONTACT,
     MODE_LUB,
     MODE_NONE,
+    slip_stiffness,
     step_coefficients,
 )
 
@@ -57,13 +52,11 @@ def along_slip_force(pc, p, nx, ny, nz, dvx, dvy, dvz, oix, oiy, oiz, ojx, ojy, 
     workspace pc) along its friction direction s, taken back from the force on i (resistance_3d's rank-one
     term), for w = (I - nn)(v_j - v_i) - (a_i Omega_i + a_j Omega_j) x n, dv = v_i - v_j. Zero for other pairs
     and for pc without the workspace columns."""
-    if pc.shape[1] <= C_GS or pc[p, C_GS] == 0.0:
+    g, gi, gj, sx, sy, sz = slip_stiffness(pc, p)
+    if g == 0.0:
         return 0.0, 0.0, 0.0
-    sx, sy, sz = pc[p, C_SX], pc[p, C_SY], pc[p, C_SZ]
-    gi = pc[p, C_GSI]
-    gj = pc[p, C_GSJ]
     tx, ty, tz = _cross(nx, ny, nz, gi * oix + gj * ojx, gi * oiy + gj * ojy, gi * oiz + gj * ojz)
-    gsw = -pc[p, C_GS] * (sx * dvx + sy * dvy + sz * dvz) + sx * tx + sy * ty + sz * tz
+    gsw = -g * (sx * dvx + sy * dvy + sz * dvz) + sx * tx + sy * ty + sz * tz
     return -gsw * sx, -gsw * sy, -gsw * sz
 
 

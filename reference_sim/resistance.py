@@ -27,6 +27,26 @@ N_STEP = 15
 C_GS, C_GSI, C_GSJ, C_SX, C_SY, C_SZ = range(N_STEP, N_STEP + 6)
 N_WORK = N_STEP + 6
 
+
+@njit(cache=True, inline="always")
+def slip_stiffness(pc, p):
+    """(g, g a_i, g a_j, s_x, s_y, s_z) of pair p's stiffness across its friction direction, from a step
+    workspace; g = 0 for other pairs and for pc without the workspace columns."""
+    if pc.shape[1] <= C_GS:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return pc[p, C_GS], pc[p, C_GSI], pc[p, C_GSJ], pc[p, C_SX], pc[p, C_SY], pc[p, C_SZ]
+
+
+@njit(cache=True, inline="always")
+def set_slip_stiffness(out, p, g, ai, aj, sx, sy, sz):
+    """Store slip_stiffness's columns of pair p in the step workspace ``out``."""
+    out[p, C_GS] = g
+    out[p, C_GSI] = g * ai
+    out[p, C_GSJ] = g * aj
+    out[p, C_SX] = sx
+    out[p, C_SY] = sy
+    out[p, C_SZ] = sz
+
 MODE_NONE = 0  # beyond the interaction range
 MODE_LUB = 1  # lubricated: a_i + a_j < r < r_c
 MODE_CONTACT = 2  # h <= 0: contact dashpot instead of lubrication

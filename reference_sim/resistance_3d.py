@@ -17,22 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .resistance import (
-    C_GS,
-    C_GSI,
-    C_GSJ,
-    C_SX,
-    C_SY,
-    C_SZ,
-    C_XA,
-    C_YA,
-    C_YB11,
-    C_YB21,
-    C_YC11,
-    C_YC12,
-    C_YC22,
-    MODE_NONE,
-)
+from .resistance import C_XA, C_YA, C_YB11, C_YB21, C_YC11, C_YC12, C_YC22, MODE_NONE, slip_stiffness
 
 
 def solver_pairs(n: int, pi: np.ndarray, pj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -85,11 +70,8 @@ def _add_outer(blk, c, a0, a1, a2, b0, b1, b2, transposed):
 def _subtract_along_slip(p, i, j, q0, pc, nx, ny, nz, didx, slot, trans, diag, off):
     """R -= g v v^T for a sliding contact p, whose static tangential stiffness forces.implicit_springs added in
     full: what stays is the stiffness across its friction direction s. v . q = s . w, the slip along s:
-    v = -s on U_i, s on U_j, a_i c on Omega_i, a_j c on Omega_j, c = s x n (g a_i, g a_j in C_GSI, C_GSJ)."""
-    g = pc[p, C_GS]
-    gi = pc[p, C_GSI]
-    gj = pc[p, C_GSJ]
-    sx, sy, sz = pc[p, C_SX], pc[p, C_SY], pc[p, C_SZ]
+    v = -s on U_i, s on U_j, a_i c on Omega_i, a_j c on Omega_j, c = s x n (slip_stiffness: g, g a_i, g a_j, s)."""
+    g, gi, gj, sx, sy, sz = slip_stiffness(pc, p)
     cx, cy, cz = sy * nz - sz * ny, sz * nx - sx * nz, sx * ny - sy * nx
     _add_outer(diag[didx[2 * i]], -g, sx, sy, sz, sx, sy, sz, False)
     _add_outer(diag[didx[2 * j]], -g, sx, sy, sz, sx, sy, sz, False)
@@ -149,5 +131,5 @@ def assemble_3d(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag
         _add_eps(off[slot[q0 + 1]], -yb21 if not trans[q0 + 1] else yb21, nx, ny, nz)
         _add_eps(off[slot[q0 + 2]], -yb11 if not trans[q0 + 2] else yb11, nx, ny, nz)
         _add_sym(off[slot[q0 + 3]], 0.0, pc[p, C_YC12], nx, ny, nz)
-        if pc.shape[1] > C_GS and pc[p, C_GS] > 0.0:
+        if slip_stiffness(pc, p)[0] > 0.0:
             _subtract_along_slip(p, i, j, q0, pc, nx, ny, nz, didx, slot, trans, diag, off)

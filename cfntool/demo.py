@@ -12,9 +12,9 @@ from typing import Any
 
 import click
 
-#: (dim, quick) -> run. 2D: N = 500 at phi_A = 0.78 and sigma = 10 eta0 gdot0 (thickened), 1 strain unit: ~1.5 min
-#: on one core. 3D: N = 200 at phi = 0.55, sigma = 10, 1 strain unit: ~1.2 min (~2 ms a step); the contact network
-#: builds up over the first ~0.2 strain (from ~0.1 at N = 100, so the quick run goes to 0.2).
+#: (dim, quick) -> run. 2D: N = 500 at phi_A = 0.78 and sigma = 10 eta0 gdot0 (thickened), 1 strain unit. 3D: N = 200
+#: at phi = 0.55, sigma = 10, 1 strain unit; the contact network builds up over the first ~0.2 strain (from ~0.1 at
+#: N = 100, so the quick run goes to 0.2). The whole demo takes about 25 s (2D) and 16 s (3D) on one core.
 SETUPS: dict[tuple[int, bool], dict[str, Any]] = {
     (2, False): {"n": 500, "phi": 0.78, "stress": 10.0, "strain": 1.0, "output_strain": 0.02, "skip_strain": 0.2},
     (2, True): {"n": 100, "phi": 0.76, "stress": 10.0, "strain": 0.1, "output_strain": 0.01, "skip_strain": 0.02},

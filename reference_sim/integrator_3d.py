@@ -2,9 +2,11 @@
 and pair update; the state layout, status codes, solve and refactorisation rule, both schemes (``euler`` and
 ``implicit_springs``), the dt rule, the move and the bookkeeping are integrator.py's.
 
-The implicit springs' stiffness is forces.implicit_springs unchanged: the 3D resistance tensors (resistance_3d)
-take the same pair coefficients, so XA += kn abar dt is kn abar (n.du)^2 and the YA, YB, YC terms are
-kt abar |w|^2 for the 3D relative surface velocity w = (I - nn)(u_j - u_i) - (a_i Omega_i + a_j Omega_j) x n.
+The implicit springs' stiffness is forces.implicit_springs': the 3D resistance tensors (resistance_3d) take the
+same pair coefficients, so XA += kn abar dt is kn abar (n.du)^2 and the YA, YB, YC terms are kt abar |w|^2 for
+the 3D relative surface velocity w = (I - nn)(u_j - u_i) - (a_i Omega_i + a_j Omega_j) x n. A sliding contact
+keeps only the part across its friction direction s: the assembly, the loads and the stresslet take back the
+rank-one g (s.w)^2 (resistance_3d._subtract_along_slip, forces_3d.along_slip_force).
 """
 
 from __future__ import annotations

@@ -155,7 +155,7 @@ def _coulomb_pair(dim: int):
         t /= np.linalg.norm(t)
         cfg = two_spheres(1.0, 1.4, -2e-5, n)
     sim = sim_of(cfg)
-    abar = 1.2
+    abar = 0.5 * float(sim.radii.sum())
     bound = sim.params.mu_d * sim.kn * abar * abar * 2e-5 / (sim.kt * abar)
     sim.xi[0] = 2.0 * bound * t
     sim._update_pairs_static()

@@ -70,11 +70,15 @@ def lfdem_parameters(strain: float) -> str:
         "out_data_interaction = true;", "origin_zero_flow = true;", ""])
 
 
-def run_child(cmd: list[str], cwd: Path, nice: int) -> float:
-    """Run ``cmd`` (one thread) and return its user + sys CPU seconds; raises if it fails."""
+def run_child(cmd: list[str], cwd: Path, nice: int, write_bytecode: bool = False) -> float:
+    """Run ``cmd`` (one thread) and return its user + sys CPU seconds; raises if it fails. ``write_bytecode``: let
+    Python cache the modules' bytecode even where PYTHONDONTWRITEBYTECODE is set."""
     full = (["nice", "-n", str(nice)] if nice else []) + cmd
+    env = {**os.environ, **ONE_THREAD}
+    if write_bytecode:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
     with open(cwd / "stdout.log", "w") as out:
-        proc = subprocess.Popen(full, cwd=cwd, env={**os.environ, **ONE_THREAD}, stdout=out, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(full, cwd=cwd, env=env, stdout=out, stderr=subprocess.STDOUT)
         _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode:
@@ -179,7 +183,9 @@ def run_cfntool(sigma: float, strain: float, start: float, config: Path, nice: i
         base = [sys.executable, "-c", "from cfntool.cli import main; main()", "simulate", "--preset", "lfdem",
                 "--config", str(config), "--stress", f"{sigma:g}", "--output-strain", "0.01", "--quiet", "--no-resume"]
         base += [a for s in sets for a in ("--set", s)]
-        warm = run_child(base + ["--strain", "0.001", "--out", "warm.h5md"], work, nice)  # numba cache warm
+        # the warm-up fills numba's cache and Python's bytecode cache, as an installed package has them (where
+        # PYTHONDONTWRITEBYTECODE is set, an edited checkout would otherwise recompile its sources in every run)
+        warm = run_child(base + ["--strain", "0.001", "--out", "warm.h5md"], work, nice, write_bytecode=True)
         cpu = run_child(base + ["--strain", f"{strain:g}", "--out", "run.h5md"], work, nice)
         traj = cfntool.open(str(work / "run.h5md"))
         table = frame_table(traj, lambda f: (int(f.observables["contact_count"][1] + f.observables["contact_count"][2]),
@@ -230,7 +236,9 @@ def table_lines(lf: dict[float, dict], cf: dict[tuple[float, str], dict]) -> lis
     row("LF-DEM steps per strain", lambda c: lfv(c, lambda r: f"{r['steps_per_strain']:,.0f}".replace(",", " ")))
     row("cfntool steps per strain", lambda c: f"{cf[c]['steps_per_strain']:,.0f}".replace(",", " "))
     row("LF-DEM CPU s per strain (whole process)", lambda c: lfv(c, lambda r: f"{r['cpu_per_strain']:.1f}"))
-    row("cfntool CPU s per strain (whole process)", lambda c: f"{cf[c]['cpu_per_strain']:.2f}")
+    row("cfntool CPU s per strain (whole process)", lambda c: f"{cf[c]['cpu_per_strain']:.2f}" + (
+        " (median of " + ", ".join(f"{x:.2f}" for x in cf[c]["all_cpu_per_strain"]) + ")"
+        if len(cf[c]["all_cpu_per_strain"]) > 1 else ""))
     row("ratio", lambda c: lfv(c, lambda r: f"{r['cpu_per_strain'] / cf[c]['cpu_per_strain']:.1f}x"))
     row("cfntool warm-up run (0.001 strain; it compiles when numba's cache is cold), CPU s",
         lambda c: f"{cf[c]['startup_cpu_s']:.1f}")
@@ -241,6 +249,13 @@ def table_lines(lf: dict[float, dict], cf: dict[tuple[float, str], dict]) -> lis
     row("difference / combined standard error: viscosity, z", lambda c: lfv(
         c, lambda r: ", ".join(f"{separation(r[k], cf[c][k]):.1f}" for k in ("viscosity", "z"))))
     return lines
+
+
+def median_run(runs: list[dict]) -> dict:
+    """The run of median CPU per strain (the lower middle one of an even count), with every run's CPU per strain
+    (``all_cpu_per_strain``); the runs are the same trajectory, so only their CPU differs."""
+    ranked = sorted(runs, key=lambda r: r["cpu_per_strain"])
+    return {**ranked[(len(ranked) - 1) // 2], "all_cpu_per_strain": [r["cpu_per_strain"] for r in runs]}
 
 
 def separation(a, b) -> float:
@@ -281,6 +296,8 @@ def main() -> None:
     ap.add_argument("--phi", type=float, help="its area (2D, default 0.76) or volume (3D, default 0.55) fraction")
     ap.add_argument("--seed", type=int, default=1, help="seed of the random configuration")
     ap.add_argument("--nice", type=int, default=0, help="run both programs under nice -n N")
+    ap.add_argument("--rounds", type=int, default=1, help="run the cfntool variants this many times, alternating, "
+                    "and report the run of median CPU (on a shared machine one run's CPU moves by 20 %%)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="reference_sim.Params override for cfntool (repeatable), e.g. integrator=euler")
     ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
@@ -349,13 +366,16 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                              f"{recorded[:12]}; this one {args.config.name}, {digest[:12]}): rerun it with --lfdem, "
                              "or name a new --json FILE to run cfntool alone")
         lf = {float(s): r for s, r in stored["runs"].items()}
-    cf = {}
-    for s in args.sigma:
-        for v in args.variant or [""]:
-            sets = args.sets + [kv for kv in v.split(",") if kv]
-            cf[s, v] = run_cfntool(s, args.strain, args.from_strain, args.config, args.nice, sets, shown)
-            print(f"cfntool sigma {s:g}{' ' + v if v else ''}: {cf[s, v]['cpu_per_strain']:.2f} CPU s/strain",
-                  flush=True)
+    runs: dict[tuple[float, str], list[dict]] = {}
+    for _ in range(max(1, args.rounds)):
+        for s in args.sigma:
+            for v in args.variant or [""]:
+                sets = args.sets + [kv for kv in v.split(",") if kv]
+                runs.setdefault((s, v), []).append(run_cfntool(s, args.strain, args.from_strain, args.config,
+                                                               args.nice, sets, shown))
+                print(f"cfntool sigma {s:g}{' ' + v if v else ''}: {runs[s, v][-1]['cpu_per_strain']:.2f} CPU "
+                      "s/strain", flush=True)
+    cf = {c: median_run(r) for c, r in runs.items()}
     counted = ("steps and rheology over the averaging window" if args.from_strain >= 1.0 else "rheology over "
                "the averaging window, steps per strain over the whole run (LF-DEM counts steps from strain 1 on only)")
     lines = ["## LF-DEM side by side" + (", 3D" if args.dim == 3 else ""), "",

@@ -17,8 +17,9 @@ configuration at sigma = 10, and the cost of each kernel of a step at that state
 package too, from its own prefix.
 
 Speed against error: N = 500 at phi 0.76 (the LF-DEM-generated oracle configuration), sigma = 10, and sigma = 1
-and 30 for the defaults and LF-DEM's scheme. A common prefix to strain 1 with the defaults, then, from 8 states 0.05
-strain apart, a window of 0.02 strain with outputs every 0.002 for each setting. That is short enough for the
+and 30 for the defaults, the options and LF-DEM's scheme. A common prefix to strain 1 with the defaults, then, from
+16 states 0.05 strain apart (strain 1-1.75; 8 gave means that moved by 0.2 % from one start set to the next), a window
+of 0.02 strain with outputs every 0.002 for each setting. That is short enough for the
 trajectories to stay together (the finest settings converge onto each other), so the deviations from the reference
 (explicit Euler at disp_max 1e-3/32, PCG tol 1e-10) are the discretisation error of each setting; where a window
 holds a bifurcation (a contact that slides in one run and holds in the other: the deviation jumps mid-window, for
@@ -47,8 +48,11 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 3.1e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 6.3e-5, tol 1e-10 (convergence check)", {"integrator": "euler", "disp_max": 1e-3 / 16,
                                                                  "solver_tol": 1e-10}),
-    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 1e-3)", {}),
-    ("implicit_springs with re-sticking (`restick=true`, the 3D default)", {"restick": True}),
+    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 1e-3; 2D: no sliding speed in the dt rule, "
+     "re-sticking)", {}),
+    ("implicit_springs without re-sticking (`restick=false`)", {"restick": False}),
+    ("the previous defaults: the sliding contacts' speed in the dt rule, no re-sticking (`dt_sliding=current`)",
+     {"dt_sliding": "current"}),
     ("implicit_springs, disp_max 5e-4", {"disp_max": 5e-4}),
     ("implicit_springs, disp_max 1.25e-3", {"disp_max": 1.25e-3}),
     ("implicit_springs, disp_max 1.5e-3", {"disp_max": 1.5e-3}),
@@ -62,7 +66,7 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, disp_max 2.5e-4", {"integrator": "euler", "disp_max": 2.5e-4}),
 ]
-OTHER_SIGMA_ROWS = (0, 2, 3, 5, 6, 8, 12)  # at sigma = 1 and 30: reference, defaults, previous, larger steps, Euler
+OTHER_SIGMA_ROWS = (0, 2, 3, 4, 6, 7, 9, 13)  # at sigma = 1 and 30: reference, defaults, options, larger steps, Euler
 
 
 def _superlu_ms(sim) -> float:
@@ -259,7 +263,8 @@ def case_profile(window: float) -> dict:
         "pair update (dt = 0)": ms(lambda: update_pairs(
             sim.pos, sim.radii, sim.lx, sim.ly, sim.shear_offset, sim.pi, sim.pj, sim.sc, sim.nvec, sim.rr, sim.hh,
             sim.kimg, sim.state, sim.xi, sim.wrel, 0.0, p.lub_max_gap, p.lub_reduce_parameter, p.repulsive_length,
-            sim.kn, sim.kt, p.mu, p.mu_d, p.contact_relaxation_time, sim.pc, sim.mode, sim.frep, sim.fspring)),
+            sim.kn, sim.kt, p.mu, p.mu_d, p.contact_relaxation_time, sim.pc, sim.mode, sim.frep, sim.fspring,
+            False)),
         "cell-list search (rebuild)": ms(lambda: find_pairs(sim.pos, sim.radii, sim.lx, sim.ly, sim.shear_offset,
                                                             p.lub_max_gap, p.skin), 10),
         "Python call of the step loop (no step)": ms(lambda: sim._advance(sim.strain - 1.0), 1000),
@@ -398,7 +403,7 @@ def main() -> None:
     ap.add_argument("--n500", action="store_true", help="only the N = 500 speed rows")
     ap.add_argument("--baseline", help="directory holding another reference_sim package to time alongside")
     ap.add_argument("--rounds", type=int, default=1, help="repetitions of each speed case (medians reported)")
-    ap.add_argument("--out", help="markdown fragment (default docs/performance_refsim.md for a full run)")
+    ap.add_argument("--out", help="markdown fragment (default docs/performance_refsim.md for a full run; '-' for none)")
     ap.add_argument("--profile", action="store_true", help="only the CPU breakdown of the simulate loop")
     ap.add_argument("--case", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -420,7 +425,7 @@ def main() -> None:
                           + (f" --baseline {args.baseline}" if args.baseline else "")
                           + f"` on: {header}, {time.strftime('%Y-%m-%d')}.", "", *profile_lines(rows)]) + "\n"
         print(text)
-        if args.out:
+        if args.out and args.out != "-":
             Path(args.out).write_text(text)
         return
     euler = {"integrator": "euler"}
@@ -446,7 +451,7 @@ def main() -> None:
                 f"case by case, medians of {max(1, args.rounds)} run(s) each." if args.baseline else ""), ""]
     lines += speed_table(speed, args.baseline)
     if not args.speed_only:
-        window, every, count = (0.01, 0.002, 2) if q else (0.02, 0.002, 8)
+        window, every, count = (0.01, 0.002, 2) if q else (0.02, 0.002, 16)
         lines += ["", "Speed against error: N = 500, phi 0.76 (the LF-DEM-generated oracle configuration), "
                   f"sigma = 10. A common prefix to strain 1 with the defaults; from {count} states {SPACING:g} strain "
                   f"apart, windows of {window:g} strain with outputs every {every:g}. The windows are short enough "
@@ -463,6 +468,7 @@ def main() -> None:
     text = "\n".join(lines) + "\n"
     print(text)
     out = args.out or (None if args.speed_only else str(ROOT / "docs" / "performance_refsim.md"))
+    out = None if out == "-" else out
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(text)

@@ -205,9 +205,9 @@ def relative_surface_velocity(pos, radii, ly, gamma, pi, pj, nvec, kimg, state, 
     """Tangential relative surface velocity w of every frictional contact (total velocities, LE jump included).
 
     w = tangential part of (v_j - v_i + k V e_x) - (a_i Omega_i + a_j Omega_j) e_z x n, V = gamma ly.
-    Returns max |w|.
+    Returns max |w| over the static contacts and over the sliding ones (the dt rule's sliding speeds).
     """
-    vmax = 0.0
+    w_static = w_sliding = 0.0
     for p in range(pi.shape[0]):
         if state[p] < STATE_STATIC:
             wrel[p, 0] = 0.0
@@ -227,8 +227,16 @@ def relative_surface_velocity(pos, radii, ly, gamma, pi, pj, nvec, kimg, state, 
         wy = vy - s * ny
         wrel[p, 0] = wx
         wrel[p, 1] = wy
-        vmax = max(vmax, math.sqrt(wx * wx + wy * wy))
-    return vmax
+        w_static, w_sliding = running_speeds(state[p], math.sqrt(wx * wx + wy * wy), w_static, w_sliding)
+    return w_static, w_sliding
+
+
+@njit(cache=True, inline="always")
+def running_speeds(state, w, w_static, w_sliding):
+    """The running maxima of |w| over static and over sliding contacts, with a contact in ``state`` at |w| = w."""
+    if state == STATE_SLIDING:
+        return w_static, max(w_sliding, w)
+    return max(w_static, w), w_sliding
 
 
 @njit(cache=True)

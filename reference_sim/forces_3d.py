@@ -21,6 +21,7 @@ from .forces import (
     STATE_SLIDING,
     STATE_STATIC,
     repulsion_magnitude,
+    running_speeds,
 )
 from .neighbours import interaction_range
 from .neighbours_3d import pair_vector_3d
@@ -212,8 +213,9 @@ def update_pairs_3d(pos, radii, lx, ly, lz, shear_offset, pi, pj, sc, nvec, rr, 
 @njit(cache=True)
 def relative_surface_velocity_3d(radii, ly, gamma, pi, pj, nvec, kimg, state, vel, omega, wrel):
     """Tangential relative surface velocity w of every frictional contact (total velocities, LE jump included):
-    w = (I - nn)[(v_j - v_i + k gamma ly e_x) - (a_i Omega_i + a_j Omega_j) x n]. Returns max |w|."""
-    vmax = 0.0
+    w = (I - nn)[(v_j - v_i + k gamma ly e_x) - (a_i Omega_i + a_j Omega_j) x n]. Returns max |w| over the static
+    contacts and over the sliding ones."""
+    w_static = w_sliding = 0.0
     for p in range(pi.shape[0]):
         if state[p] < STATE_STATIC:
             wrel[p, :] = 0.0
@@ -233,5 +235,5 @@ def relative_surface_velocity_3d(radii, ly, gamma, pi, pj, nvec, kimg, state, ve
         wrel[p, 0] = wx
         wrel[p, 1] = wy
         wrel[p, 2] = wz
-        vmax = max(vmax, math.sqrt(wx * wx + wy * wy + wz * wz))
-    return vmax
+        w_static, w_sliding = running_speeds(state[p], math.sqrt(wx * wx + wy * wy + wz * wz), w_static, w_sliding)
+    return w_static, w_sliding

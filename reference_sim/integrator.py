@@ -14,7 +14,9 @@ stiffness K taken at theta dt into the step (Params.spring_theta: 1 the step's e
 middle, trapezoidal, second order but undamped; forces.implicit_springs): the oscillation is gone, dt follows
 the sliding and particle speeds, and the matrix is built for dt before it is known, so dt is the previous
 step's, grown by at most ``dt_growth`` and never longer than the matrix assumed. The rule's sliding speed is the
-step's own (Params.dt_sliding 'current') or, as LF-DEM takes it, the previous step's ('previous', rule_speed).
+step's own (Params.dt_sliding 'current'), as LF-DEM takes it the previous step's ('previous'), or left out for the
+sliding contacts ('none', 2D implicit springs' default: their friction force mu N s does not depend on |w|, and
+leaving them out gave 6-18 % fewer steps at the same error; rule_speed).
 
 The state layout (prm, iprm, sv, iv) and the status codes are the same in 2D and 3D. Unknowns come in nodes of
 3 (2D: one per particle, (U_x, U_y, Omega_z); 3D: two, U and Omega): the loads are (4, 3 nodes) and the
@@ -47,9 +49,11 @@ from .stress import xy_stress
 # a tenth of it where P_FPATTERN > 0 (3D); P_INCOMPLETE > 0: the incomplete factorisation, priced by its own work;
 # P_RESTICK > 0: reversing sliding contacts stick (Params.restick, implicit springs only)
 (P_LX, P_LY, P_LZ, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
- P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_LAG,
+ P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_SLIDING,
  P_INCOMPLETE, P_RESTICK) = range(30)
 N_PRM = 30
+# the dt rule's sliding speed (prm[P_SLIDING], Params.dt_sliding: current | previous | none)
+SLIDING_CURRENT, SLIDING_PREVIOUS, SLIDING_NONE = 0.0, 1.0, 2.0
 # integer parameters (iprm)
 I_CONTROL, I_MAXIT, I_STALLN = range(3)
 N_IPRM = 3
@@ -204,21 +208,27 @@ def set_shear_rate(s_p, s_i, prm, iprm, sv):
 
 
 @njit(cache=True)
-def rule_speed(umax, wmax, prm, sv):
-    """The dt rule's speed max(|U_na|, w), NaN if ``umax`` is. w is this step's largest sliding speed ``wmax``, or
-    with P_LAG (Params.dt_sliding 'previous') LF-DEM's: the previous step's, taken after its move over the
-    contacts still frictional (sv[V_WPREV], remember_sliding_speed), unless sv[V_WPREV] < 0, set at an output
-    (LF-DEM's output step, dt = 0, recomputes it from the velocities at the output configuration)."""
+def rule_speed(umax, w_static, w_sliding, prm, sv):
+    """The dt rule's speed max(|U_na|, w), NaN if ``umax`` is. By prm[P_SLIDING] (Params.dt_sliding), w is this
+    step's largest |w| over the frictional contacts (SLIDING_CURRENT), over the static ones only (SLIDING_NONE),
+    or LF-DEM's (SLIDING_PREVIOUS): the previous step's, taken after its move over the contacts still frictional
+    (sv[V_WPREV], remember_sliding_speed), unless sv[V_WPREV] < 0, set at an output (LF-DEM's output step, dt = 0,
+    recomputes it from the velocities at the output configuration)."""
     if not math.isfinite(umax):
         return math.nan
-    return max(umax, sv[V_WPREV] if prm[P_LAG] > 0.0 and sv[V_WPREV] >= 0.0 else wmax)
+    mode = prm[P_SLIDING]
+    if mode == SLIDING_NONE:
+        return max(umax, w_static)
+    if mode == SLIDING_PREVIOUS and sv[V_WPREV] >= 0.0:
+        return max(umax, sv[V_WPREV])
+    return max(umax, w_static, w_sliding)
 
 
 @njit(cache=True)
 def remember_sliding_speed(state, wrel, prm, sv):
-    """With P_LAG, after the pair update: the largest |w| of this step's velocities over the contacts that are still
-    frictional, the sliding speed of the next step's dt rule (LF-DEM updates it with the interactions)."""
-    if prm[P_LAG] > 0.0:
+    """With SLIDING_PREVIOUS, after the pair update: the largest |w| of this step's velocities over the contacts that
+    are still frictional, the sliding speed of the next step's dt rule (LF-DEM updates it with the interactions)."""
+    if prm[P_SLIDING] == SLIDING_PREVIOUS:
         w2 = 0.0
         for p in range(state.shape[0]):
             if state[p] >= STATE_STATIC:
@@ -343,8 +353,8 @@ def shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, qp, qi,
 @njit(cache=True)
 def velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega, wrel):
     """Total velocities and spins at rate g from the solution (q = g qp + qi under stress control) and the
-    contacts' relative surface velocities; returns the largest |U_na| and |w| (rule_speed), NaN if a velocity is
-    not finite."""
+    contacts' relative surface velocities; returns the largest |U_na| and the largest |w| of the static and of the
+    sliding contacts (rule_speed), NaN if a velocity is not finite."""
     umax = 0.0
     for k in range(pos.shape[0]):
         if stress_control:
@@ -357,12 +367,13 @@ def velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_cont
             w = qp[3 * k + 2]
         u2 = ux * ux + uy * uy
         if not math.isfinite(u2 + w):
-            return math.nan, math.nan
+            return math.nan, math.nan, math.nan
         umax = max(umax, u2)
         vel[k, 0] = ux + g * pos[k, 1]
         vel[k, 1] = uy
         omega[k] = w - 0.5 * g
-    return math.sqrt(umax), relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
+    w_static, w_sliding = relative_surface_velocity(pos, radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
+    return math.sqrt(umax), w_static, w_sliding
 
 
 @njit(cache=True)
@@ -386,9 +397,10 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
         if st != ST_OK:
             return st
         g = sv[V_GAMMA]
-        umax, wmax = velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega,
-                                wrel)
-        st, dt, dmax, landed = move(rule_speed(umax, wmax, prm, sv), g, strain_stop, pos, vel, disp, prm, iprm, sv, iv)
+        umax, w_static, w_sliding = velocities(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control,
+                                               vel, omega, wrel)
+        st, dt, dmax, landed = move(rule_speed(umax, w_static, w_sliding, prm, sv), g, strain_stop, pos, vel, disp,
+                                    prm, iprm, sv, iv)
         if st == ST_NONFINITE:
             return st
         for k in range(angle.shape[0]):

@@ -61,8 +61,8 @@ def shear_rate_3d(pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, qp, 
 @njit(cache=True)
 def velocities_3d(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega, wrel):
     """Total velocities and angular velocities (N, 3) at rate g from the solution (q = g qp + qi under stress
-    control) and the contacts' relative surface velocities; returns the largest |U_na| and |w| (rule_speed), NaN if
-    a velocity is not finite."""
+    control) and the contacts' relative surface velocities; returns the largest |U_na| and the largest |w| of the
+    static and of the sliding contacts (rule_speed), NaN if a velocity is not finite."""
     umax = 0.0
     for k in range(pos.shape[0]):
         u2 = 0.0
@@ -74,14 +74,15 @@ def velocities_3d(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_c
                 u = qp[6 * k + c]
                 w = qp[6 * k + 3 + c]
             if not math.isfinite(u + w):
-                return math.nan, math.nan
+                return math.nan, math.nan, math.nan
             u2 += u * u
             vel[k, c] = u
             omega[k, c] = w
         vel[k, 0] += g * pos[k, 1]
         omega[k, 2] -= 0.5 * g
         umax = max(umax, u2)
-    return math.sqrt(umax), relative_surface_velocity_3d(radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
+    w_static, w_sliding = relative_surface_velocity_3d(radii, ly, g, pi, pj, nvec, kimg, state, vel, omega, wrel)
+    return math.sqrt(umax), w_static, w_sliding
 
 
 @njit(cache=True)
@@ -106,9 +107,10 @@ def run_steps_3d(pos, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc
         if st != ST_OK:
             return st
         g = sv[V_GAMMA]
-        umax, wmax = velocities_3d(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi, stress_control, vel, omega,
-                                   wrel)
-        st, dt, dmax, landed = move(rule_speed(umax, wmax, prm, sv), g, strain_stop, pos, vel, disp, prm, iprm, sv, iv)
+        umax, w_static, w_sliding = velocities_3d(pos, radii, ly, g, pi, pj, nvec, kimg, state, qp, qi,
+                                                  stress_control, vel, omega, wrel)
+        st, dt, dmax, landed = move(rule_speed(umax, w_static, w_sliding, prm, sv), g, strain_stop, pos, vel, disp,
+                                    prm, iprm, sv, iv)
         if st == ST_OK:
             worst = update_pairs_3d(pos, radii, prm[P_LX], ly, prm[P_LZ], sv[V_D], pi, pj, sc, nvec, rr, hh, kimg,
                                     state, xi, wrel, dt, prm[P_GAP], prm[P_DELTA], prm[P_LAM], prm[P_KN], prm[P_KT],

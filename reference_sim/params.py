@@ -8,7 +8,7 @@ from dataclasses import dataclass
 _CONTROLS = ("rate", "stress")
 _KN_MODES = ("fixed", "proportional", "adaptive")
 _INTEGRATORS = ("implicit_springs", "euler")
-_DT_SLIDING = ("current", "previous")
+_DT_SLIDING = ("current", "previous", "none")
 _PRECONDITIONERS = ("incomplete", "thinned")
 
 
@@ -36,9 +36,10 @@ class Params:
     integrator: str = "implicit_springs"  # implicit_springs (contact springs at the step's end) | euler (LF-DEM's)
     spring_theta: float = 0.75  # implicit_springs: stiffness taken at theta dt (1 backward Euler, 0.5 trapezoidal)
     dt_growth: float = 1.5  # implicit_springs: a step is at most this factor longer than the previous one
-    dt_sliding: str = "current"  # sliding speed in the dt rule: this step's (current) | last step's (previous, LF-DEM)
+    dt_sliding: str | None = None  # sliding contacts' speed in the dt rule: this step's (current) | last step's
+    # (previous, LF-DEM) | none (static contacts' only); None: none in 2D under implicit springs, else current
     restick: bool | None = None  # implicit_springs: a sliding contact reversing past the Coulomb bound in a step
-    # sticks; None: in 3D only (it corrects 3D's flip-flopping sliding contacts; in 2D it cost accuracy at sigma 1)
+    # sticks; None: on, except in 2D with the sliding speed in the dt rule (restick_for)
     kn_mode: str = "fixed"  # fixed | proportional (kn = kn_per_stress * target) | adaptive
     kn_per_stress: float = 1e3  # proportional mode: kn per unit of printed target stress
     kn_min: float = 100.0  # lower bound of kn in the proportional and adaptive modes
@@ -61,10 +62,10 @@ class Params:
             raise ValueError(f"control must be one of {_CONTROLS}, got {self.control!r}")
         if self.integrator not in _INTEGRATORS:
             raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {self.integrator!r}")
-        if self.dt_sliding not in _DT_SLIDING:
-            raise ValueError(f"dt_sliding must be one of {_DT_SLIDING}, got {self.dt_sliding!r}")
+        if self.dt_sliding is not None and self.dt_sliding not in _DT_SLIDING:
+            raise ValueError(f"dt_sliding must be one of {_DT_SLIDING} or unset, got {self.dt_sliding!r}")
         if self.restick is not None and not isinstance(self.restick, bool):
-            raise ValueError(f"restick must be true, false or unset (3D only), got {self.restick!r}")
+            raise ValueError(f"restick must be true, false or unset, got {self.restick!r}")
         if not 0.5 <= self.spring_theta <= 1.0:
             raise ValueError("spring_theta must lie in [0.5, 1] (0.5: trapezoidal springs, 1: backward Euler)")
         if not self.dt_growth > 1.0:
@@ -123,6 +124,29 @@ class Params:
         if self.precond_drop is not None:
             return self.precond_drop
         return 0.1 if self.preconditioner == "incomplete" and self.pcg_tol >= 1e-3 else 3e-3
+
+    def dt_sliding_for(self, dim: int) -> str:
+        """The dt rule's sliding speed in force in ``dim`` dimensions: ``dt_sliding``, else 'none' in 2D under
+        implicit springs and 'current' otherwise. A 2D sliding contact's friction force mu N s keeps its direction
+        and size whatever its speed, and the implicit springs hold the static ones, so leaving the sliding speed out
+        took 6-18 % fewer steps at the same error (docs/performance_refsim.md). In 3D the friction direction turns
+        with w (leaving it out cost accuracy), and under Euler the sliding speed bounds the explicit springs' step."""
+        if self.dt_sliding is not None:
+            return self.dt_sliding
+        return "none" if dim == 2 and self.integrator == "implicit_springs" else "current"
+
+    def restick_for(self, dim: int) -> bool:
+        """Whether reversing sliding contacts re-stick in ``dim`` dimensions: never under Euler (LF-DEM's law),
+        else ``restick``, else on except in 2D when the dt rule takes the sliding contacts' speed. In 3D it
+        corrects the sliding contacts' flip-flopping direction. In 2D, measured on the speed-against-error
+        windows at sigma = 1: with the sliding speed in the rule re-sticking cost accuracy on one start set; with
+        the rule leaving it out (the default), the longer slips overshoot a reversal more often and re-sticking
+        is what keeps sigma = 1 accurate (docs/reference_sim.md, Time step)."""
+        if self.integrator != "implicit_springs":
+            return False
+        if self.restick is not None:
+            return self.restick
+        return dim == 3 or self.dt_sliding_for(dim) == "none"
 
     @property
     def kn_initial(self) -> float:

@@ -281,9 +281,9 @@ class SimulationBase:
         prm[itg.P_FPATTERN] = 1.0 if self._COST_FROM_PATTERN else 0.0
         prm[itg.P_IMPL] = p.spring_theta if p.integrator == "implicit_springs" else 0.0  # 0: Euler
         prm[itg.P_GROW] = p.dt_growth
-        prm[itg.P_LAG] = 1.0 if p.dt_sliding == "previous" else 0.0
-        restick = self.DIM == 3 if p.restick is None else p.restick
-        prm[itg.P_RESTICK] = 1.0 if restick and p.integrator == "implicit_springs" else 0.0
+        prm[itg.P_SLIDING] = {"current": itg.SLIDING_CURRENT, "previous": itg.SLIDING_PREVIOUS,
+                              "none": itg.SLIDING_NONE}[p.dt_sliding_for(self.DIM)]
+        prm[itg.P_RESTICK] = 1.0 if p.restick_for(self.DIM) else 0.0
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0
         iprm[itg.I_MAXIT], iprm[itg.I_STALLN] = p.solver_max_iter, p.stall_steps
@@ -531,7 +531,7 @@ class SimulationBase:
                 self._adapt_stiffness()
             self.sv[itg.V_OVERLAP_WIN] = 0.0
             self.sv[itg.V_STRETCH_WIN] = 0.0
-            if self.params.dt_sliding == "previous":
+            if self.params.dt_sliding_for(self.DIM) == "previous":
                 self.sv[itg.V_WPREV] = -1.0  # LF-DEM's output step: the next dt takes the current sliding speed
             yield self.snapshot()
             if target >= end:
@@ -582,10 +582,10 @@ class SimulationBase:
                 cls._upgrade(arrays, meta)
             arrays["sv"] = np.concatenate([arrays["sv"], np.zeros(itg.N_SV - arrays["sv"].size)])  # grows at its end
             sim = cls.__new__(cls)
-            # spring_theta, preconditioner and restick came after some version-5/6 checkpoints (theta 1, the
-            # thinned factor, LF-DEM's Coulomb law)
+            # spring_theta, preconditioner, restick and dt_sliding came after some version-5/6 checkpoints (theta 1,
+            # the thinned factor, LF-DEM's Coulomb law, the step's own sliding speed in the dt rule)
             sim.params = Params(**{"spring_theta": 1.0, "preconditioner": "thinned", "restick": False,
-                                   **meta["params"]})
+                                   "dt_sliding": "current", **meta["params"]})
             for k, v in arrays.items():
                 setattr(sim, k, v)
             sim.chol = BlockCholesky.from_state(cls.DOF // 3 * int(sim.radii.shape[0]), chol)

@@ -19,6 +19,7 @@ def test_old_checkpoint_resumes_bit_for_bit(name, kind, tmp_path):
     assert type(sim).__name__ == kind
     assert sim.params.preconditioner == "thinned"  # written before the incomplete factor: resumed as it ran
     assert sim.params.restick is False  # and before re-sticking
+    assert sim.params.dt_sliding == "current"  # and with the sliding speed in the dt rule
     snaps = list(sim.run(strain=0.01, output_strain=0.005))
     with np.load(FIXTURES / f"checkpoint_{name}_continued.npz") as ref:
         assert np.array_equal(ref["strain"], [s.strain for s in snaps])

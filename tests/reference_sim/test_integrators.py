@@ -79,34 +79,74 @@ def _rule_speeds(sim) -> tuple[float, float, float]:
 
 
 def check_dt_rule(sim, steps: int) -> None:
-    """dt = disp_max / max(|U_na|, w) (and gamma dt <= disp_max), recomputed from the arrays for ``steps`` single
-    steps. ``current``: w of the step's own velocities; ``previous`` (LF-DEM, System::updateInteractions): the
-    previous step's, over the contacts that survived its pair update, which must change some steps."""
+    """dt = disp_max / max(|U_na|, w) (and gamma dt <= disp_max; under implicit springs, at most the step the matrix
+    was built for), recomputed from the arrays for ``steps`` single steps. ``current``: w of the step's own
+    velocities; ``previous`` (LF-DEM, System::updateInteractions): the previous step's, over the contacts that
+    survived its pair update, which must change a quarter of the steps; ``none``: the step's own over the contacts
+    that were static when it began (in these states a sliding contact is rarely the fastest: test_rule_speed)."""
     from reference_sim import integrator as itg
+    from reference_sim.forces import STATE_STATIC
 
     disp_max = sim.params.disp_max
-    lagged = sim.params.dt_sliding == "previous"
+    rule = sim.params.dt_sliding_for(sim.DIM)
+    implicit = sim.params.integrator == "implicit_springs"
     differs = 0
     _, _, w_prev = _rule_speeds(sim)
     for _ in range(steps):
         t = sim.time
+        static = sim.state == STATE_STATIC
+        dt_matrix = float(sim.sv[itg.V_DTA])
         status = sim._advance(1e9, max_steps=1)
         umax, w_now, w_kept = _rule_speeds(sim)
-        dt = sim.time - t
-        expected = min(disp_max / max(umax, w_prev if lagged else w_now),
-                       disp_max / abs(float(sim.sv[itg.V_GAMMA])))
-        assert dt == pytest.approx(expected, rel=1e-12)
-        differs += abs(disp_max / max(umax, w_now) - dt) > 1e-3 * dt
+        w_static = float(np.linalg.norm(sim.wrel[static], axis=1).max(initial=0.0))
+        w = {"current": w_now, "previous": w_prev, "none": w_static}[rule]
+        rate_bound = disp_max / abs(float(sim.sv[itg.V_GAMMA]))
+        expected = min(disp_max / max(umax, w), rate_bound)
+        differs += abs(min(disp_max / max(umax, w_now), rate_bound) - expected) > 1e-3 * expected
+        if implicit and dt_matrix > 0.0:
+            expected = min(expected, dt_matrix)
+        assert sim.time - t == pytest.approx(expected, rel=1e-12)
         w_prev = w_kept
         if status == itg.ST_REBUILD:
             sim._rebuild()
-    assert differs > steps // 4 if lagged else differs == 0
+    assert {"current": differs == 0, "previous": differs > steps // 4, "none": True}[rule], differs
 
 
-@pytest.mark.parametrize("dt_sliding", ["current", "previous"])
-def test_dt_rule_takes_the_sliding_speed_of_the_step_it_is_asked_for(dt_sliding):
-    """40 Euler steps of a contact-rich 2D state, each step's dt against the rule."""
-    check_dt_rule(_contact_rich("euler", dt_sliding=dt_sliding), 40)
+@pytest.mark.parametrize("scheme", [("euler", "current"), ("euler", "previous"), ("implicit_springs", "current"),
+                                    ("implicit_springs", None)])
+def test_dt_rule_takes_the_sliding_speed_of_the_step_it_is_asked_for(scheme):
+    """40 steps of a contact-rich 2D state, each step's dt against the rule (unset under implicit springs: the
+    sliding contacts left out)."""
+    integrator, dt_sliding = scheme
+    check_dt_rule(_contact_rich(integrator, dt_sliding=dt_sliding), 40)
+
+
+def test_rule_speed_takes_the_sliding_speed_it_is_asked_for():
+    """The rule's speed for a sliding contact faster than any particle and any static contact, in each mode."""
+    from reference_sim import integrator as itg
+
+    prm = np.zeros(itg.N_PRM)
+    sv = np.zeros(itg.N_SV)
+    umax, w_static, w_sliding = 2.0, 1.0, 5.0
+    for mode, wprev, expected in ((itg.SLIDING_CURRENT, 0.0, 5.0), (itg.SLIDING_NONE, 0.0, 2.0),
+                                  (itg.SLIDING_PREVIOUS, 3.0, 3.0), (itg.SLIDING_PREVIOUS, -1.0, 5.0)):
+        prm[itg.P_SLIDING], sv[itg.V_WPREV] = mode, wprev
+        assert itg.rule_speed(umax, w_static, w_sliding, prm, sv) == expected
+    prm[itg.P_SLIDING] = itg.SLIDING_NONE
+    assert itg.rule_speed(0.5, w_static, w_sliding, prm, sv) == w_static  # static contacts still count
+    assert np.isnan(itg.rule_speed(np.nan, w_static, w_sliding, prm, sv))
+
+
+def test_dt_sliding_defaults_to_none_for_2d_implicit_springs_only():
+    """Unset, the sliding contacts' speed is left out of the rule in 2D under implicit springs (their friction force
+    does not depend on it) and kept in 3D and under Euler; a value given is used everywhere."""
+    from reference_sim import Params
+
+    assert Params().dt_sliding_for(2) == "none"
+    assert Params().dt_sliding_for(3) == "current"
+    assert Params(integrator="euler").dt_sliding_for(2) == "current"
+    assert Params(dt_sliding="previous").dt_sliding_for(2) == "previous"
+    assert Params(dt_sliding="current").dt_sliding_for(2) == "current"
 
 
 @pytest.mark.parametrize("bad", [{"integrator": "rk4"}, {"dt_growth": 1.0}, {"dt_sliding": "next"},
@@ -196,15 +236,19 @@ def test_a_reversing_sliding_contact_resticks_under_implicit_springs(dim, restic
 
 
 
-def test_restick_defaults_to_3d_only():
-    """Unset, re-sticking is on for spheres and off for discs (where it cost accuracy at sigma = 1), and never
+def test_restick_defaults_on_except_in_2d_with_the_sliding_speed_in_the_dt_rule():
+    """Unset, re-sticking is on for spheres, and for discs while the dt rule leaves the sliding contacts out (the
+    2D default); off for discs with the sliding speed in the rule (where it cost accuracy at sigma = 1), and never
     under Euler; set, it applies in both dimensions."""
     from reference_sim import Params, Simulation, Simulation3D, random_configuration, random_configuration_3d
     from reference_sim import integrator as itg
 
     discs, spheres = random_configuration(20, 0.5, seed=0), random_configuration_3d(40, 0.2, seed=0)
-    for kw, flat, deep in [({}, 0.0, 1.0), ({"restick": True}, 1.0, 1.0), ({"restick": False}, 0.0, 0.0),
-                           ({"integrator": "euler", "restick": True}, 0.0, 0.0)]:
+    for kw, flat, deep in [({}, 1.0, 1.0), ({"dt_sliding": "current"}, 0.0, 1.0), ({"restick": True}, 1.0, 1.0),
+                           ({"restick": False}, 0.0, 0.0), ({"integrator": "euler", "restick": True}, 0.0, 0.0)]:
         p = Params.preset("lfdem", control="stress", target=1.0, **kw)
         assert Simulation(discs, p)._prm()[0][itg.P_RESTICK] == flat
         assert Simulation3D(spheres, p)._prm()[0][itg.P_RESTICK] == deep
+        assert p.restick_for(2) == bool(flat) and p.restick_for(3) == bool(deep)
+
+

@@ -185,3 +185,27 @@ def test_preconditioner_defaults():
     assert Params(integrator="euler", solver_tol=1e-3).precond_drop_in_force == 0.1
     assert Params(preconditioner="thinned").precond_drop_in_force == 3e-3
     assert Params(precond_drop=0.02).precond_drop_in_force == 0.02
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_minimum_degree_order_is_superlus_order_of_the_graph_laplacian(dim):
+    """The order built from the CSC pattern directly is SuperLU's MMD order of the dense graph Laplacian + I of the
+    solver's block graph (3D: two nodes per sphere), and a permutation."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spl
+
+    from reference_sim import Params, random_configuration, random_configuration_3d
+    from reference_sim.dimension import new_simulation
+    from reference_sim.solver import minimum_degree_order
+
+    cfg = random_configuration(60, 0.76, seed=5) if dim == 2 else random_configuration_3d(40, 0.5, seed=5)
+    sim = new_simulation(cfg, Params.preset("lfdem"))
+    nodes, pi, pj = sim._solver_graph()
+    adjacency = np.zeros((nodes, nodes))
+    adjacency[pi, pj] = adjacency[pj, pi] = 1.0
+    dense = np.diag(adjacency.sum(axis=1) + 1.0) - adjacency
+    lu = spl.splu(sp.csc_matrix(dense), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+    order = minimum_degree_order(nodes, pi, pj)
+    assert np.array_equal(np.sort(order), np.arange(nodes))
+    assert np.array_equal(order, np.argsort(lu.perm_c))

@@ -15,8 +15,8 @@ middle, trapezoidal, second order but undamped; forces.implicit_springs): the os
 the sliding and particle speeds, and the matrix is built for dt before it is known, so dt is the previous
 step's, grown by at most ``dt_growth`` and never longer than the matrix assumed. The rule's sliding speed is the
 step's own (Params.dt_sliding 'current'), as LF-DEM takes it the previous step's ('previous'), or left out for the
-sliding contacts ('none', 2D implicit springs' default: their friction force mu N s does not depend on |w|, and
-leaving them out gave 6-18 % fewer steps at the same error; rule_speed).
+sliding contacts ('none', 2D implicit springs' default: their friction force mu N s does not depend on |w|; with
+re-sticking it took 13-19 % fewer steps at the same error over 56 windows, docs/reference_sim.md; rule_speed).
 
 The state layout (prm, iprm, sv, iv) and the status codes are the same in 2D and 3D. Unknowns come in nodes of
 3 (2D: one per particle, (U_x, U_y, Omega_z); 3D: two, U and Omega): the loads are (4, 3 nodes) and the

@@ -129,8 +129,9 @@ class Params:
         """The dt rule's sliding speed in force in ``dim`` dimensions: ``dt_sliding``, else 'none' in 2D under
         implicit springs and 'current' otherwise. A 2D sliding contact's friction force mu N s keeps its direction
         and size whatever its speed, and the implicit springs hold the static ones, so leaving the sliding speed out
-        took 6-18 % fewer steps at the same error (docs/performance_refsim.md). In 3D the friction direction turns
-        with w (leaving it out cost accuracy), and under Euler the sliding speed bounds the explicit springs' step."""
+        (with re-sticking, restick_for) took 13-19 % fewer steps at the same error over 56 windows (docs/
+        reference_sim.md, Time step). In 3D the friction direction turns with w (leaving it out cost accuracy), and
+        under Euler the sliding speed bounds the explicit springs' step."""
         if self.dt_sliding is not None:
             return self.dt_sliding
         return "none" if dim == 2 and self.integrator == "implicit_springs" else "current"

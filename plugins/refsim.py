@@ -275,12 +275,12 @@ def run_to_h5md(
     if resuming:
         sim = load_checkpoint(ckpt)
         done = int(round(sim.strain / spec.output_strain)) + 1
-        writer = H5MDWriter(out, metadata, resume=True, resume_frames=done)
+        writer = H5MDWriter(out, {**metadata, "params": sim.params_in_force()}, resume=True, resume_frames=done)
         remaining = spec.strain - sim.strain
         skip_first = True
     else:
         sim = new_simulation(spec.configuration(), spec.params())
-        writer = H5MDWriter(out, metadata)
+        writer = H5MDWriter(out, {**metadata, "params": sim.params_in_force()})
         remaining = spec.strain
         skip_first = False
     start_strain = sim.strain

@@ -597,6 +597,14 @@ class SimulationBase:
         sim.pce = np.zeros((sim.pc.shape[0], N_WORK))
         return sim
 
+    def params_in_force(self) -> dict[str, Any]:
+        """The parameters with the defaults that depend on the dimension and scheme resolved (dt_sliding, restick,
+        solver_tol, precond_drop): what the run used, so that an output records it whatever later versions make of
+        an unset field."""
+        p = self.params
+        return {**dataclasses.asdict(p), "dt_sliding": p.dt_sliding_for(self.DIM), "restick": p.restick_for(self.DIM),
+                "solver_tol": p.pcg_tol, "precond_drop": p.precond_drop_in_force}
+
     def configuration(self) -> Any:
         """The current configuration."""
         raise NotImplementedError

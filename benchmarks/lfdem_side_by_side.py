@@ -296,6 +296,7 @@ def main() -> None:
     ap.add_argument("--phi", type=float, help="its area (2D, default 0.76) or volume (3D, default 0.55) fraction")
     ap.add_argument("--seed", type=int, default=1, help="seed of the random configuration")
     ap.add_argument("--nice", type=int, default=0, help="run both programs under nice -n N")
+    ap.add_argument("--title", help="the fragment's heading (default 'LF-DEM side by side', in 3D ', 3D' added)")
     ap.add_argument("--rounds", type=int, default=1, help="run the cfntool variants this many times, alternating, "
                     "and report the run of median CPU (on a shared machine one run's CPU moves by 20 %%)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
@@ -378,7 +379,7 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
     cf = {c: median_run(r) for c, r in runs.items()}
     counted = ("steps and rheology over the averaging window" if args.from_strain >= 1.0 else "rheology over "
                "the averaging window, steps per strain over the whole run (LF-DEM counts steps from strain 1 on only)")
-    lines = ["## LF-DEM side by side" + (", 3D" if args.dim == 3 else ""), "",
+    lines = ["## " + (args.title or "LF-DEM side by side" + (", 3D" if args.dim == 3 else "")), "",
              f"Whole processes, one thread each, the same {what} and "
              "parameters (LF-DEM's defaults, stress control, outputs every 0.01 strain); CPU = user + sys of the "
              f"process over the whole run, {counted}, standard errors from 5 "

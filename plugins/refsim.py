@@ -272,17 +272,11 @@ def run_to_h5md(
     metadata = {"generator": "reference_sim", "spec": spec.as_dict(), "spec_key": spec.key(), "units": UNITS,
                 "mu": spec.params().mu, "phi": spec.phi if spec.phi is not None else math.nan}
     resuming = resume and ckpt.exists() and partial_path(out).exists() and _same_run(partial_path(out), spec)
-    if resuming:
-        sim = load_checkpoint(ckpt)
-        done = int(round(sim.strain / spec.output_strain)) + 1
-        writer = H5MDWriter(out, {**metadata, "params": sim.params_in_force()}, resume=True, resume_frames=done)
-        remaining = spec.strain - sim.strain
-        skip_first = True
-    else:
-        sim = new_simulation(spec.configuration(), spec.params())
-        writer = H5MDWriter(out, {**metadata, "params": sim.params_in_force()})
-        remaining = spec.strain
-        skip_first = False
+    sim = load_checkpoint(ckpt) if resuming else new_simulation(spec.configuration(), spec.params())
+    done = int(round(sim.strain / spec.output_strain)) + 1 if resuming else None
+    writer = H5MDWriter(out, {**metadata, "params": sim.params_in_force()}, resume=resuming, resume_frames=done)
+    remaining = spec.strain - sim.strain if resuming else spec.strain
+    skip_first = resuming
     start_strain = sim.strain
     pending: list[Frame] = []
     last_save = time.monotonic()

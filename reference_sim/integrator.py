@@ -52,8 +52,9 @@ from .stress import xy_stress
  P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_SLIDING,
  P_INCOMPLETE, P_RESTICK) = range(30)
 N_PRM = 30
-# the dt rule's sliding speed (prm[P_SLIDING], Params.dt_sliding: current | previous | none)
+# the dt rule's sliding speed (prm[P_SLIDING], by Params.dt_sliding's value)
 SLIDING_CURRENT, SLIDING_PREVIOUS, SLIDING_NONE = 0.0, 1.0, 2.0
+SLIDING_RULES = {"current": SLIDING_CURRENT, "previous": SLIDING_PREVIOUS, "none": SLIDING_NONE}
 # integer parameters (iprm)
 I_CONTROL, I_MAXIT, I_STALLN = range(3)
 N_IPRM = 3

@@ -281,8 +281,7 @@ class SimulationBase:
         prm[itg.P_FPATTERN] = 1.0 if self._COST_FROM_PATTERN else 0.0
         prm[itg.P_IMPL] = p.spring_theta if p.integrator == "implicit_springs" else 0.0  # 0: Euler
         prm[itg.P_GROW] = p.dt_growth
-        prm[itg.P_SLIDING] = {"current": itg.SLIDING_CURRENT, "previous": itg.SLIDING_PREVIOUS,
-                              "none": itg.SLIDING_NONE}[p.dt_sliding_for(self.DIM)]
+        prm[itg.P_SLIDING] = itg.SLIDING_RULES[p.dt_sliding_for(self.DIM)]
         prm[itg.P_RESTICK] = 1.0 if p.restick_for(self.DIM) else 0.0
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0

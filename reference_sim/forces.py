@@ -256,10 +256,13 @@ def implicit_springs(radii, pi, pj, state, mode, pc, kn, kt, dt, xi, out):
     the static increments here and carry g = kt abar dt and s in the extra columns (set_slip_stiffness), whose
     rank-one term g (s . w)^2 the 3D assembly, loads and stresses subtract.
     """
-    out[:, :N_STEP] = pc
-    out[:, N_STEP:] = 0.0
     across = xi.shape[1] == 3
     for p in range(pi.shape[0]):
+        for c in range(N_STEP):
+            out[p, c] = pc[p, c]
+        if across:  # the slip columns (2D never writes them: they stay zero)
+            for c in range(N_STEP, out.shape[1]):
+                out[p, c] = 0.0
         if mode[p] != MODE_CONTACT:
             continue
         ai = radii[pi[p]]

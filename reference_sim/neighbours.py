@@ -27,7 +27,12 @@ def pair_vector(xi, yi, xj, yj, lx, ly, shear_offset):
         dy += ly
         dx += shear_offset
         k = 1
-    dx -= lx * np.floor(dx / lx + 0.5)
+    # |dx| < 2 lx here (positions in [0, lx), |D| < lx); branches instead of floor(dx / lx + 0.5): they give the
+    # same image away from |dx| = lx/2 (beyond every pair range) at a fraction of the cost
+    while dx > 0.5 * lx:
+        dx -= lx
+    while dx < -0.5 * lx:
+        dx += lx
     return dx, dy, k
 
 

@@ -42,7 +42,9 @@ PROPERTY_KINDS = {"particle": ("per-particle property", "per-particle properties
 
 
 def _compression() -> dict[str, Any]:
-    return {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+    """gzip level 1 with byte shuffling: on the simulator's frames (N = 500, outputs every 0.002 strain) it writes
+    files 2 % larger than level 4 at a quarter less CPU per frame (1.6 against 2.1 ms flushing a frame)."""
+    return {"compression": "gzip", "compression_opts": 1, "shuffle": True}
 
 
 # Frames are buffered and each element is resized and written once per block: h5py costs tens of

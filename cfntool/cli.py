@@ -12,6 +12,7 @@ prints the traceback.
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -242,7 +243,11 @@ def _show_warning(message: Any, category: type[Warning], filename: str, lineno: 
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point. What the command leaves alive is frozen at its end, so the interpreter's last
+    collection does not traverse it (cfntool.cliutil, the garbage collector of a command-line process)."""
     warnings.showwarning = _show_warning
-    _load_command_modules()
-    cli()
+    try:
+        _load_command_modules()
+        cli()
+    finally:
+        gc.freeze()

@@ -30,7 +30,7 @@ import numpy as np
 from cfntool import Box, Contacts, Frame, InputError, ReaderSpec, SimulatorSpec, UsageError, hookimpl
 from cfntool.atomic import partial_path
 from cfntool.cache import cache_dir as user_cache_dir
-from cfntool.cliutil import StrainBar, parse_assignments
+from cfntool.cliutil import StrainBar, collector_paused, parse_assignments
 
 UNITS = {
     "length": "a (small-particle radius)",
@@ -448,26 +448,27 @@ def simulate(phi: float | None, stress: float | None, rate: float | None, n: int
     positions, Lees-Edwards box, contacts with forces and states, and stress, rate and viscosity
     per frame. Example: cfntool simulate --phi 0.76 --stress 10 --strain 5 --out run.h5md
     """
-    overrides = parse_assignments(sets, "--set")
-    spec = SimSpec(phi=phi, stress=stress, rate=rate, n=n, strain=strain, output_strain=output_strain, seed=seed,
-                   preset=preset, config=config, overrides=overrides, dim=dim)
-    if strain == 0:
-        click.echo(json.dumps(initial_state(spec), indent=2))
-        return
-    if Path(out).exists() and not no_resume:
-        raise UsageError(f"{out} exists and is complete; remove it or pass --no-resume to overwrite")
-    from cfntool.sources import check_output_file
-    from reference_sim import JammedError, SimulationError
+    with collector_paused():  # until the first frame: numba's import and kernels (cfntool.cliutil)
+        overrides = parse_assignments(sets, "--set")
+        spec = SimSpec(phi=phi, stress=stress, rate=rate, n=n, strain=strain, output_strain=output_strain, seed=seed,
+                       preset=preset, config=config, overrides=overrides, dim=dim)
+        if strain == 0:
+            click.echo(json.dumps(initial_state(spec), indent=2))
+            return
+        if Path(out).exists() and not no_resume:
+            raise UsageError(f"{out} exists and is complete; remove it or pass --no-resume to overwrite")
+        from cfntool.sources import check_output_file
+        from reference_sim import JammedError, SimulationError
 
-    check_output_file(out)
-    try:
-        with StrainBar(strain, quiet) as bar:
-            run_to_h5md(spec, out, resume=not no_resume, progress=bar.progress)
-    except JammedError as exc:
-        raise click.ClickException(f"{exc}; the frames up to the jam are in {out}") from None
-    except SimulationError as exc:
-        raise click.ClickException(f"the simulation stopped: {exc}; the frames so far and a checkpoint are kept: "
-                                   "the same command resumes, or change the parameters (--set)") from None
+        check_output_file(out)
+        try:
+            with StrainBar(strain, quiet) as bar:
+                run_to_h5md(spec, out, resume=not no_resume, progress=bar.progress)
+        except JammedError as exc:
+            raise click.ClickException(f"{exc}; the frames up to the jam are in {out}") from None
+        except SimulationError as exc:
+            raise click.ClickException(f"the simulation stopped: {exc}; the frames so far and a checkpoint are kept: "
+                                       "the same command resumes, or change the parameters (--set)") from None
     if not quiet:
         click.echo(f"wrote {out}")
 

@@ -77,3 +77,29 @@ def test_every_cache_follows_the_variable(monkeypatch, tmp_path):
     first, second = sim_cache(), sim_cache()  # the simulator still needs a place: a fresh temporary directory
     assert first.is_dir() and second.is_dir() and first != second
     shutil.rmtree(first), shutil.rmtree(second)
+
+
+def test_collector_pause_lasts_until_the_first_frame_and_freezes_what_was_built(monkeypatch):
+    """collector_paused (around the simulate command) turns cyclic collection off; the first progress report turns
+    it back on after gc.freeze(), and so does the block's end if no frame came (a --strain 0 run, an error);
+    without a pause, resume_collector does nothing (library callers of StrainBar, e.g. the sim: source in a
+    notebook, keep their collector and their objects unfrozen)."""
+    import gc
+
+    import cfntool.cliutil as cu
+
+    frozen = []
+    monkeypatch.setattr(gc, "freeze", lambda: frozen.append(True))
+    assert gc.isenabled()
+    cu.resume_collector()
+    assert gc.isenabled() and not frozen
+    with cu.collector_paused():
+        assert not gc.isenabled()
+        with cu.StrainBar(1.0, quiet=True) as bar:
+            bar.progress(0.5, {"viscosity": 1.0})
+            assert gc.isenabled() and frozen == [True]
+            bar.progress(1.0, {})
+    assert gc.isenabled() and frozen == [True]
+    with pytest.raises(RuntimeError), cu.collector_paused():
+        raise RuntimeError("no frame")
+    assert gc.isenabled() and frozen == [True, True]

@@ -76,7 +76,8 @@ def test_analyze_writes_summary_and_frames(traj_path, tmp_path):
     q = summary["metrics"]["edges"]["nonsliding"]["mean_coordination"]
     assert set(q) == {"mean", "stderr", "n"} and q["n"] == 5
     assert summary["parameters"]["skip_strain"] == 0.05 and summary["source"]["format"] == "h5md"
-    rows = list(csv.DictReader((out / "frames.csv").open()))
+    with (out / "frames.csv").open() as f:
+        rows = list(csv.DictReader(f))
     assert len(rows) == 5 and "edges.sliding.degree_distribution[0]" in rows[0]
     mean = sum(float(r["edges.nonsliding.mean_coordination"]) for r in rows) / 5
     assert abs(mean - q["mean"]) < 1e-12

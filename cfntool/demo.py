@@ -46,7 +46,7 @@ def demo(out_dir: str, dim: int, quick: bool, quiet: bool) -> None:
     OUT/vtk/trajectory.vtkhdf   the time series for ParaView (File > Open, press play)
     """
     from .analysis import FrameOptions, analyze, plan
-    from .cliutil import StrainBar, progress_bar
+    from .cliutil import StrainBar, collector_paused, progress_bar
     from .plugins import get_host
     from .registry import DEFAULT_SIMULATOR
     from .results import format_summary, write_results
@@ -62,7 +62,7 @@ def demo(out_dir: str, dim: int, quick: bool, quiet: bool) -> None:
     fraction = "phi_A" if dim == 2 else "phi"
     click.echo(f"demo 1/4: simulate {dim}D, N = {setup['n']}, {fraction} = {setup['phi']}, sigma = {setup['stress']} "
                f"eta0 gdot0, {setup['strain']} strain -> {path}")
-    with StrainBar(setup["strain"], quiet) as bar:
+    with collector_paused(), StrainBar(setup["strain"], quiet) as bar:  # collector: as in simulate (cliutil)
         simulator.run(path, progress=bar.progress, phi=setup["phi"], stress=setup["stress"], n=setup["n"],
                       strain=setup["strain"], output_strain=setup["output_strain"], preset="paper",
                       dim=None if dim == 2 else dim)  # None: 2D runs keep the spec key they had before --dim

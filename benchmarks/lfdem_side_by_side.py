@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/lfdem_side_by_side.py [--lfdem PATH] [--sigma 1 10 30] [--strain L] [--from-strain S]
        [--dim 2|3] [--config FILE | --n N --phi PHI --seed SEED] [--nice N] [--set KEY=VALUE ...]
-       [--variant KEY=VALUE[,KEY=VALUE] ...] [--json FILE] [--out FILE]
+       [--variant KEY=VALUE[,KEY=VALUE] ...] [--rounds R] [--beside] [--json FILE] [--out FILE]
        python benchmarks/lfdem_side_by_side.py --summarise-lfdem DIR [DIR ...] [--from-strain S]
 
 For each target stress sigma both programs shear the configuration (default: the LF-DEM-generated N = 500, phi 0.76
@@ -22,7 +22,10 @@ command). Without ``--lfdem`` only cfntool runs, and the table quotes that store
 ``random_configuration_3d(--n, --phi, --seed)`` (default N = 500, phi 0.55, seed 1) in LF-DEM's format
 (``write_lfdem_config_3d``), read by both programs; its SHA-256 is stored with the measurement
 (benchmarks/lfdem_side_by_side_3d.json, fragment docs/performance_refsim_lfdem_3d.md) and checked when it is
-quoted. In 2D, ``--n``/``--phi`` likewise replace the default configuration by a random one. Each ``--variant``
+quoted. ``--beside`` runs cfntool's rounds on the second core while LF-DEM runs, until it ends, and reports their
+median: the two programs then share the hour's load, which moves one process's CPU by 15 % here (LF-DEM's more than
+cfntool's), and the ratio is not that of a quiet hour against a busy one. In 2D, ``--n``/``--phi`` likewise replace
+the default configuration by a random one. Each ``--variant``
 is a cfntool run with more overrides, in a column of its own (e.g. ``--variant integrator=euler --variant
 integrator=implicit_springs``).
 """
@@ -30,6 +33,7 @@ integrator=implicit_springs``).
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import hashlib
 import json
 import math
@@ -299,6 +303,9 @@ def main() -> None:
     ap.add_argument("--title", help="the fragment's heading (default 'LF-DEM side by side', in 3D ', 3D' added)")
     ap.add_argument("--rounds", type=int, default=1, help="run the cfntool variants this many times, alternating, "
                     "and report the run of median CPU (on a shared machine one run's CPU moves by 20 %%)")
+    ap.add_argument("--beside", action="store_true", help="with --lfdem: run cfntool's rounds on the other core "
+                    "while LF-DEM runs, until it ends (at least --rounds), so that both see the same load (one run's "
+                    "CPU here moves 15 %% from hour to hour, LF-DEM's more than cfntool's)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="reference_sim.Params override for cfntool (repeatable), e.g. integrator=euler")
     ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
@@ -348,9 +355,29 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
     digest = sha256(args.config)
     stored = json.loads(args.json.read_text()) if args.json.exists() else None
     lf: dict[float, dict] = {}
+    runs: dict[tuple[float, str], list[dict]] = {}
+
+    def cfntool_round(s: float) -> None:
+        for v in args.variant or [""]:
+            sets = args.sets + [kv for kv in v.split(",") if kv]
+            runs.setdefault((s, v), []).append(run_cfntool(s, args.strain, args.from_strain, args.config, args.nice,
+                                                           sets, shown))
+            print(f"cfntool sigma {s:g}{' ' + v if v else ''}: {runs[s, v][-1]['cpu_per_strain']:.2f} CPU s/strain",
+                  flush=True)
+
     if args.lfdem:
         for s in args.sigma:
-            lf[s] = run_lfdem(args.lfdem, s, args.strain, args.from_strain, args.config, args.nice)
+            if args.beside:
+                with concurrent.futures.ThreadPoolExecutor(1) as pool:
+                    lfdem_run = pool.submit(run_lfdem, args.lfdem, s, args.strain, args.from_strain, args.config,
+                                            args.nice)
+                    done = 0
+                    while done < max(1, args.rounds) or not lfdem_run.done():
+                        cfntool_round(s)
+                        done += 1
+                    lf[s] = lfdem_run.result()
+            else:
+                lf[s] = run_lfdem(args.lfdem, s, args.strain, args.from_strain, args.config, args.nice)
             print(f"LF-DEM sigma {s:g}: {lf[s]['cpu_per_strain']:.1f} CPU s/strain", flush=True)
         stored = {"date": time.strftime("%Y-%m-%d"), "machine": header, "strain": args.strain,
                   "from_strain": args.from_strain, "config": args.config.name,
@@ -367,15 +394,10 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                              f"{recorded[:12]}; this one {args.config.name}, {digest[:12]}): rerun it with --lfdem, "
                              "or name a new --json FILE to run cfntool alone")
         lf = {float(s): r for s, r in stored["runs"].items()}
-    runs: dict[tuple[float, str], list[dict]] = {}
-    for _ in range(max(1, args.rounds)):
-        for s in args.sigma:
-            for v in args.variant or [""]:
-                sets = args.sets + [kv for kv in v.split(",") if kv]
-                runs.setdefault((s, v), []).append(run_cfntool(s, args.strain, args.from_strain, args.config,
-                                                               args.nice, sets, shown))
-                print(f"cfntool sigma {s:g}{' ' + v if v else ''}: {runs[s, v][-1]['cpu_per_strain']:.2f} CPU "
-                      "s/strain", flush=True)
+    if not (args.lfdem and args.beside):
+        for _ in range(max(1, args.rounds)):
+            for s in args.sigma:
+                cfntool_round(s)
     cf = {c: median_run(r) for c, r in runs.items()}
     counted = ("steps and rheology over the averaging window" if args.from_strain >= 1.0 else "rheology over "
                "the averaging window, steps per strain over the whole run (LF-DEM counts steps from strain 1 on only)")

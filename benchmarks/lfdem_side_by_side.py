@@ -384,7 +384,8 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                   **({"config_sha256": digest} if flags else {}),  # the default 2D record stays as it was
                   "command": f"python benchmarks/lfdem_side_by_side.py --lfdem {args.lfdem} --sigma "
                              f"{' '.join(f'{s:g}' for s in args.sigma)} --strain {args.strain:g} --from-strain "
-                             f"{args.from_strain:g}" + flags + (f" --nice {args.nice}" if args.nice else ""),
+                             f"{args.from_strain:g}" + flags + (f" --nice {args.nice}" if args.nice else "")
+                             + (" --beside" if args.beside else ""),
                   "runs": {f"{s:g}": r for s, r in lf.items()}}
         args.json.write_text(json.dumps(stored, indent=1) + "\n")
     elif stored:

@@ -27,12 +27,17 @@ def pair_vector(xi, yi, xj, yj, lx, ly, shear_offset):
         dy += ly
         dx += shear_offset
         k = 1
-    # |dx| < 2 lx here (positions in [0, lx), |D| < lx); branches instead of floor(dx / lx + 0.5): they give the
-    # same image away from |dx| = lx/2 (beyond every pair range) at a fraction of the cost
-    while dx > 0.5 * lx:
+    # one shift by lx covers positions in [0, lx) (|dx| < lx) and takes a fraction of floor(dx / lx + 0.5)'s cost,
+    # with the same image away from |dx| = lx/2 (beyond every pair range); a larger |dx| (an offset D outside
+    # [0, lx)) falls back to the floor, and a non-finite one stays non-finite
+    if dx > 0.5 * lx:
         dx -= lx
-    while dx < -0.5 * lx:
+        if dx > 0.5 * lx:
+            dx -= lx * np.floor(dx / lx + 0.5)
+    elif dx < -0.5 * lx:
         dx += lx
+        if dx < -0.5 * lx:
+            dx -= lx * np.floor(dx / lx + 0.5)
     return dx, dy, k
 
 

@@ -81,3 +81,22 @@ def test_pair_arrays_grow_past_their_initial_capacity(n):
     pi, pj = find_pairs(pos, radii, lx, ly, 3.0, 0.5, 0.1)
     assert len(pi) == n * (n - 1) // 2 > 16 * n + 16
     assert set(zip(pi.tolist(), pj.tolist(), strict=True)) == {(i, j) for i in range(n) for j in range(i + 1, n)}
+
+
+def test_pair_vector_takes_the_nearest_x_image_for_any_offset():
+    """The x wrap shifts once by lx for positions in the box and falls back to rounding for an offset D outside
+    [0, lx): the nearest image, |dx| <= lx/2, for D anywhere in (-3 lx, 3 lx); a non-finite position stays
+    non-finite (no endless wrapping)."""
+    from reference_sim.neighbours import pair_vector
+
+    lx, ly = 30.0, 25.0
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        xi, xj = rng.uniform(0.0, lx, 2)
+        yi, yj = rng.uniform(0.0, ly, 2)
+        d = rng.uniform(-3.0 * lx, 3.0 * lx)
+        dx, dy, k = pair_vector(xi, yi, xj, yj, lx, ly, d)
+        raw = xj - xi + (-d if k == -1 else d if k == 1 else 0.0)
+        assert abs(dx) <= 0.5 * lx + 1e-12
+        assert (raw - dx) / lx == pytest.approx(round((raw - dx) / lx), abs=1e-9)
+    assert not np.isfinite(pair_vector(0.0, 0.0, np.inf, 0.0, lx, ly, 0.0)[0])

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .forces import (
@@ -41,17 +42,18 @@ from .forces import (
     update_pairs,
 )
 from .resistance import assemble
-from .solver import factor_preconditioner, pcg
+from .solver import factor_preconditioner, pcg, relative_thresholds
 from .stress import xy_stress
 
 # float parameters (prm); P_LZ is 3D's, P_MEASURE the box's area (2D) or volume (3D); the refactorisation rule's
 # factorisation cost P_FCOST and hard cap P_REFIT in PCG iterations, raised to the factor's own estimated cost and
 # a tenth of it where P_FPATTERN > 0 (3D); P_INCOMPLETE > 0: the incomplete factorisation, priced by its own work;
-# P_RESTICK > 0: reversing sliding contacts stick (Params.restick, implicit springs only)
+# P_RESTICK > 0: reversing sliding contacts stick (Params.restick, implicit springs only); P_PREDICT > 0: stress
+# control solves at the predicted rate (Params.rate_solve 'predicted', implicit springs only)
 (P_LX, P_LY, P_LZ, P_GAP, P_DELTA, P_LAM, P_KN, P_KT, P_MUS, P_MUD, P_TC, P_SD, P_DISP, P_TARGET, P_TOL, P_SKIN,
  P_RLIST, P_MAXOV, P_JAM, P_STALL, P_MEASURE, P_DROP, P_FCOST, P_REFIT, P_FPATTERN, P_IMPL, P_GROW, P_SLIDING,
- P_INCOMPLETE, P_RESTICK) = range(30)
-N_PRM = 30
+ P_INCOMPLETE, P_RESTICK, P_PREDICT) = range(31)
+N_PRM = 31
 # the dt rule's sliding speed (prm[P_SLIDING], by Params.dt_sliding's value)
 SLIDING_CURRENT, SLIDING_PREVIOUS, SLIDING_NONE = 0.0, 1.0, 2.0
 SLIDING_RULES = {"current": SLIDING_CURRENT, "previous": SLIDING_PREVIOUS, "none": SLIDING_NONE}
@@ -61,8 +63,8 @@ N_IPRM = 3
 # float state (sv); it grows at its end only (V_WPREV came after the first version-6 checkpoints, whose shorter sv
 # load_checkpoint pads with zeros)
 (V_STRAIN, V_TIME, V_D, V_GAMMA, V_STRAIN_LIST, V_OVERLAP_WIN, V_STRETCH_WIN, V_SIGMA_P, V_SIGMA_I,
- V_OVERLAP, V_STALL0, V_DTA, V_WPREV, V_FWORK) = range(14)
-N_SV = 14
+ V_OVERLAP, V_STALL0, V_DTA, V_WPREV, V_FWORK, V_GPRED, V_DGAM, V_BOUND, V_BOUND_P, V_RES_P) = range(19)
+N_SV = 19
 # integer state (iv)
 I_STEP, I_REFACTOR, I_LASTIT, I_STALLC, I_NFACTOR, I_TOTIT, I_NSOLVE, I_SINCE_F, I_ITS_SINCE_F = range(9)
 N_IV = 9
@@ -109,36 +111,56 @@ def solve_coefficients(radii, pi, pj, state, mode, pc, pce, xi, prm, sv):
 def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr, prow,
                 pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv):
     """Solve the assembled R (diag, off) for the loads ``fl``: qp <- R^{-1}(gamma F_P + F_I) under rate control
-    (one right-hand side); qp <- R^{-1} F_P at unit rate and qi <- R^{-1} F_I under stress control.
+    (one right-hand side); under stress control qp <- R^{-1} F_P at unit rate and qi <- R^{-1} F_I.
 
-    Under Euler the contact/repulsion solution oscillates from step to step, so qi is warm-started from its value
-    two steps back (qi2, initial residual ~3 % against ~100 % from the last step); with implicit springs it is
-    smooth and extrapolated linearly (2 qi - qi2). qp starts from the last step. The preconditioner is refactorised
-    when a solve cost more than the running average per solve since the last factorisation, the factorisation
-    counted as prm[P_FCOST] iterations (3D: or its estimated cost; incomplete: its own work, sv[V_FWORK]), or
-    more than prm[P_REFIT] (3D and incomplete: or a tenth of that cost); a failed solve is retried once on a
-    fresh factorisation. An incomplete factorisation that breaks down is replaced by the exact one. Returns ST_OK,
-    ST_SOLVER or ST_NOTSPD.
+    Stress control, implicit springs, Params.rate_solve 'predicted' (prm[P_PREDICT] > 0): lane 0 solves for the
+    whole velocity at the predicted rate, the last step's g~ (R q~ = g~ F_P + F_I, from g~ qp + 2 qi - qi2: qi is
+    smooth and extrapolated linearly), to tol ||b_0||, and qi = q~ - g~ qp. Lane 1 (qp, from the last step) only
+    has to be good enough for the correction (g - g~) qp that the true rate g brings: its residual, times |g - g~|,
+    adds to q's. So lane 1 stops at tol ||b_0|| / (2 |dg|), dg the last step's g - g~ (never below tol ||F_P||);
+    refine_rate_lane checks the bound once g is known. Mostly lane 1 is already there, and the step costs one lane
+    instead of two.
+
+    Stress control otherwise ('split'; Euler, LF-DEM's scheme, always): qi (lane 0) and qp (lane 1) are solved each
+    to tol ||F||. Under Euler the contact/repulsion solution oscillates from step to step, so qi is warm-started
+    from its value two steps back (qi2, initial residual ~3 % against ~100 % from the last step); with implicit
+    springs it is extrapolated (2 qi - qi2).
+
+    The preconditioner is refactorised when a solve cost more than the running average per solve since the last
+    factorisation, the factorisation counted as prm[P_FCOST] iterations (3D: or its estimated cost; incomplete:
+    its own work, sv[V_FWORK]), or more than prm[P_REFIT] (3D and incomplete: or a tenth of that cost); a failed
+    solve is retried once on a fresh factorisation. An incomplete factorisation that breaks down is replaced by
+    the exact one. Returns ST_OK, ST_SOLVER or ST_NOTSPD.
     """
     n = perm.shape[0]
     stress_control = iprm[I_CONTROL] == 1
+    predicted = stress_control and prm[P_PREDICT] > 0.0
     extrapolate = prm[P_IMPL] > 0.0
-    g = prm[P_TARGET]
-    # permuted lanes: stress control lane 0 = F_I (the slower one), lane 1 = F_P
+    g = sv[V_GAMMA] if predicted else prm[P_TARGET]
+    # permuted lanes: stress control lane 0 = F_I or the predicted-rate load (the slower one), lane 1 = F_P
     for k in range(n):
         o = 3 * perm[k]
         for c in range(3):
             fi = fl[G_REP, o + c] + fl[G_CONT, o + c]
             fp = fl[G_HYDRO, o + c] + fl[G_DASH, o + c]
             if stress_control:
-                bw[k, c] = fi
+                bw[k, c] = g * fp + fi if predicted else fi
                 bw[k, 3 + c] = fp
-                xw[k, c] = 2.0 * qi[o + c] - qi2[o + c] if extrapolate else qi2[o + c]
+                xi0 = 2.0 * qi[o + c] - qi2[o + c] if extrapolate else qi2[o + c]
+                xw[k, c] = g * qp[o + c] + xi0 if predicted else xi0
                 xw[k, 3 + c] = qp[o + c]
             else:
                 bw[k, c] = g * fp + fi
                 xw[k, c] = qp[o + c]
     nlanes = 2 if stress_control else 1
+    thresh = relative_thresholds(bw, nlanes, prm[P_TOL], np.zeros(2))
+    if predicted:
+        sv[V_GPRED] = g
+        sv[V_BOUND] = thresh[0]
+        sv[V_BOUND_P] = thresh[1]
+        if sv[V_DGAM] > 0.0:
+            thresh[1] = max(thresh[1], 0.5 * thresh[0] / sv[V_DGAM])
+    res = np.zeros(2)
     for attempt in range(2):
         if iv[I_REFACTOR] != 0:
             incomplete = prm[P_INCOMPLETE] > 0.0 and attempt == 0  # a retry takes the exact factor
@@ -151,38 +173,78 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
             iv[I_NFACTOR] += 1
             iv[I_SINCE_F] = 0
             iv[I_ITS_SINCE_F] = 0
-        its = pcg(n, diag, off, rowptr, col, pcolptr, prow, pval, dinv, nlanes, bw, xw, prm[P_TOL], iprm[I_MAXIT],
-                  r, z, p, ap)
+        its = pcg(n, diag, off, rowptr, col, pcolptr, prow, pval, dinv, nlanes, bw, xw, thresh, iprm[I_MAXIT],
+                  r, z, p, ap, res)
         iv[I_NSOLVE] += 1
         if its >= 0:
-            iv[I_LASTIT] = its
-            iv[I_TOTIT] += its
-            iv[I_SINCE_F] += 1
-            iv[I_ITS_SINCE_F] += its
-            cost = prm[P_FCOST]
-            cap = prm[P_REFIT]
-            if prm[P_INCOMPLETE] > 0.0:
-                cost = factor_cost_estimate(sv[V_FWORK], off.shape[0], pcolptr)
-                cap = max(cap, 0.1 * cost)
-            elif prm[P_FPATTERN] > 0.0:
-                cost = max(cost, factor_cost_estimate(exact_factor_work(colptr), off.shape[0], pcolptr))
-                cap = max(cap, 0.1 * cost)
-            if its > cap or its * iv[I_SINCE_F] > cost + iv[I_ITS_SINCE_F]:
-                iv[I_REFACTOR] = 1
+            _count_solve(its, off, pcolptr, colptr, prm, sv, iv)
             break
         iv[I_REFACTOR] = 1
         if attempt == 1:
             return ST_SOLVER
+    sv[V_RES_P] = res[1]
     for k in range(n):
         o = 3 * perm[k]
         for c in range(3):
             if stress_control:
                 qi2[o + c] = qi[o + c]
-                qi[o + c] = xw[k, c]
+                qi[o + c] = xw[k, c] - g * xw[k, 3 + c] if predicted else xw[k, c]
                 qp[o + c] = xw[k, 3 + c]
             else:
                 qp[o + c] = xw[k, c]
     return ST_OK
+
+
+@njit(cache=True)
+def _count_solve(its, off, pcolptr, colptr, prm, sv, iv):
+    """Count a converged solve of ``its`` iterations and decide whether the next step refactorises."""
+    iv[I_LASTIT] = its
+    iv[I_TOTIT] += its
+    iv[I_SINCE_F] += 1
+    iv[I_ITS_SINCE_F] += its
+    cost = prm[P_FCOST]
+    cap = prm[P_REFIT]
+    if prm[P_INCOMPLETE] > 0.0:
+        cost = factor_cost_estimate(sv[V_FWORK], off.shape[0], pcolptr)
+        cap = max(cap, 0.1 * cost)
+    elif prm[P_FPATTERN] > 0.0:
+        cost = max(cost, factor_cost_estimate(exact_factor_work(colptr), off.shape[0], pcolptr))
+        cap = max(cap, 0.1 * cost)
+    if its > cap or its * iv[I_SINCE_F] > cost + iv[I_ITS_SINCE_F]:
+        iv[I_REFACTOR] = 1
+
+
+@njit(cache=True)
+def refine_rate_lane(qp, qi, perm, rowptr, col, colptr, diag, off, pcolptr, prow, pval, dinv, r, z, p, ap, xw, bw,
+                     prm, iprm, sv, iv):
+    """After the shear rate g of a predicted-rate solve (solve_lanes): the unit-rate lane's residual r_P adds
+    (g - g~) r_P to the residual of q = q~ + (g - g~) qp. Where that exceeds the bound of lane 0, re-solve qp until
+    it does not (and not below tol ||F_P||) and rebuild qi = q~ - g~ qp. Returns (status, re-solved: the caller
+    recomputes the shear rate)."""
+    if not (iprm[I_CONTROL] == 1 and prm[P_PREDICT] > 0.0):
+        return ST_OK, False
+    dg = abs(sv[V_GAMMA] - sv[V_GPRED])
+    sv[V_DGAM] = dg
+    if dg * sv[V_RES_P] <= sv[V_BOUND]:
+        return ST_OK, False
+    n = perm.shape[0]
+    thresh = np.array([math.inf, max(sv[V_BOUND_P], sv[V_BOUND] / dg)])
+    res = np.zeros(2)
+    its = pcg(n, diag, off, rowptr, col, pcolptr, prow, pval, dinv, 2, bw, xw, thresh, iprm[I_MAXIT], r, z, p, ap,
+              res)
+    iv[I_NSOLVE] += 1
+    if its < 0:
+        iv[I_REFACTOR] = 1
+        return ST_SOLVER, False
+    _count_solve(its, off, pcolptr, colptr, prm, sv, iv)
+    sv[V_RES_P] = res[1]
+    g = sv[V_GPRED]
+    for k in range(n):
+        o = 3 * perm[k]
+        for c in range(3):
+            qp[o + c] = xw[k, 3 + c]
+            qi[o + c] = xw[k, c] - g * xw[k, 3 + c]
+    return ST_OK, True
 
 
 @njit(cache=True)
@@ -395,6 +457,11 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
                          prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
         if st == ST_OK:
             st = shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
+        if st == ST_OK:
+            st, again = refine_rate_lane(qp, qi, perm, rowptr, col, colptr, diag, off, pcolptr, prow, pval, dinv, r, z,
+                                         p, ap, xw, bw, prm, iprm, sv, iv)
+            if again:
+                st = shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st != ST_OK:
             return st
         g = sv[V_GAMMA]

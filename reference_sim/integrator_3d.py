@@ -39,6 +39,7 @@ from .integrator import (
     V_STRAIN,
     end_step,
     move,
+    refine_rate_lane,
     remember_sliding_speed,
     rule_speed,
     set_shear_rate,
@@ -104,6 +105,11 @@ def run_steps_3d(pos, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc
                          prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
         if st == ST_OK:
             st = shear_rate_3d(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
+        if st == ST_OK:
+            st, again = refine_rate_lane(qp, qi, perm, rowptr, col, colptr, diag, off, pcolptr, prow, pval, dinv, r, z,
+                                         p, ap, xw, bw, prm, iprm, sv, iv)
+            if again:
+                st = shear_rate_3d(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st != ST_OK:
             return st
         g = sv[V_GAMMA]

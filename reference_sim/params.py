@@ -10,6 +10,7 @@ _KN_MODES = ("fixed", "proportional", "adaptive")
 _INTEGRATORS = ("implicit_springs", "euler")
 _DT_SLIDING = ("current", "previous", "none")
 _PRECONDITIONERS = ("incomplete", "thinned")
+_RATE_SOLVES = ("predicted", "split")
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,9 @@ class Params:
     kn_min: float = 100.0  # lower bound of kn in the proportional and adaptive modes
     overlap_normal_target: float = 0.04  # adaptive mode: keep max normal overlap below this (units of a)
     overlap_tangential_target: float = 0.02  # adaptive mode: keep max tangential stretch below this
+    rate_solve: str = "predicted"  # stress control, implicit springs: one solve for the velocity at the last step's
+    # rate, the unit-rate solution refreshed only as far as the rate's change needs (predicted) | F_I and F_P each to
+    # solver_tol (split; Euler always)
     solver_tol: float | None = None  # PCG: ||R q - F|| <= tol ||F|| for each right-hand side; None: pcg_tol
     solver_max_iter: int = 200  # PCG iterations before a fresh factorisation is forced
     refactor_iter: int = 12  # always refactorise the preconditioner after a solve needing more iterations
@@ -78,6 +82,8 @@ class Params:
             raise ValueError("lub_max_gap must lie in (0, 1) (tangential lubrication model)")
         if self.solver_tol is not None and not self.solver_tol > 0.0:
             raise ValueError("solver_tol must be > 0")
+        if self.rate_solve not in _RATE_SOLVES:
+            raise ValueError(f"rate_solve must be one of {_RATE_SOLVES}, got {self.rate_solve!r}")
         if self.preconditioner not in _PRECONDITIONERS:
             raise ValueError(f"preconditioner must be one of {_PRECONDITIONERS}, got {self.preconditioner!r}")
         if self.precond_drop is not None and not self.precond_drop >= 0.0:
@@ -124,6 +130,12 @@ class Params:
         if self.precond_drop is not None:
             return self.precond_drop
         return 0.1 if self.preconditioner == "incomplete" and self.pcg_tol >= 1e-3 else 3e-3
+
+    @property
+    def rate_solve_in_force(self) -> str:
+        """``rate_solve`` where it applies (implicit springs); 'split' under Euler, which stays LF-DEM's scheme, solve
+        for solve."""
+        return self.rate_solve if self.integrator == "implicit_springs" else "split"
 
     def dt_sliding_for(self, dim: int) -> str:
         """The dt rule's sliding speed in force in ``dim`` dimensions: ``dt_sliding``, else 'none' in 2D under

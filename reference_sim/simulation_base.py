@@ -283,6 +283,7 @@ class SimulationBase:
         prm[itg.P_GROW] = p.dt_growth
         prm[itg.P_SLIDING] = itg.SLIDING_RULES[p.dt_sliding_for(self.DIM)]
         prm[itg.P_RESTICK] = 1.0 if p.restick_for(self.DIM) else 0.0
+        prm[itg.P_PREDICT] = 1.0 if p.rate_solve_in_force == "predicted" else 0.0
         iprm = np.zeros(itg.N_IPRM, np.int64)
         iprm[itg.I_CONTROL] = 1 if p.control == "stress" else 0
         iprm[itg.I_MAXIT], iprm[itg.I_STALLN] = p.solver_max_iter, p.stall_steps
@@ -581,10 +582,11 @@ class SimulationBase:
                 cls._upgrade(arrays, meta)
             arrays["sv"] = np.concatenate([arrays["sv"], np.zeros(itg.N_SV - arrays["sv"].size)])  # grows at its end
             sim = cls.__new__(cls)
-            # spring_theta, preconditioner, restick and dt_sliding came after some version-5/6 checkpoints (theta 1,
-            # the thinned factor, LF-DEM's Coulomb law, the step's own sliding speed in the dt rule)
+            # spring_theta, preconditioner, restick, dt_sliding and rate_solve came after some version-5/6 checkpoints
+            # (theta 1, the thinned factor, LF-DEM's Coulomb law, the step's own sliding speed in the dt rule, qi and
+            # qp solved apart)
             sim.params = Params(**{"spring_theta": 1.0, "preconditioner": "thinned", "restick": False,
-                                   "dt_sliding": "current", **meta["params"]})
+                                   "dt_sliding": "current", "rate_solve": "split", **meta["params"]})
             for k, v in arrays.items():
                 setattr(sim, k, v)
             sim.chol = BlockCholesky.from_state(cls.DOF // 3 * int(sim.radii.shape[0]), chol)
@@ -598,11 +600,11 @@ class SimulationBase:
 
     def params_in_force(self) -> dict[str, Any]:
         """The parameters with the defaults that depend on the dimension and scheme resolved (dt_sliding, restick,
-        solver_tol, precond_drop): what the run used, so that an output records it whatever later versions make of
-        an unset field."""
+        solver_tol, precond_drop, rate_solve): what the run used, so that an output records it whatever later
+        versions make of an unset field."""
         p = self.params
         return {**dataclasses.asdict(p), "dt_sliding": p.dt_sliding_for(self.DIM), "restick": p.restick_for(self.DIM),
-                "solver_tol": p.pcg_tol, "precond_drop": p.precond_drop_in_force}
+                "solver_tol": p.pcg_tol, "precond_drop": p.precond_drop_in_force, "rate_solve": p.rate_solve_in_force}
 
     def configuration(self) -> Any:
         """The current configuration."""

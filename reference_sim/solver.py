@@ -567,13 +567,13 @@ def _dot(a, b, n, o):
 
 
 @njit(cache=True, fastmath=_FAST)
-def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, max_iter, r, z, p, ap):
+def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, thresh, max_iter, r, z, p, ap, res):
     """Preconditioned CG on lanes 0..nlanes-1 (1 or 2) of b (N, 6), warm-started from x; lane s stops when
-    ||b_s - R x_s|| <= tol ||b_s||. Returns the iterations used, or -1 if ``max_iter`` was not enough.
+    ||b_s - R x_s|| <= thresh[s] (an absolute bound; a lane with b_s = 0 gets x_s = 0). res[s] receives the
+    residual norm lane s ended with. Returns the iterations used, or -1 if ``max_iter`` was not enough.
 
     When only lane 1 is left the sweeps still carry lane 0 (unused); put the slower right-hand side in lane 0.
     """
-    nb = np.zeros(2)
     rz = np.zeros(2)
     done = np.ones(2, np.bool_)
     matvec(n, diag, off, rowptr, col, x, ap, nlanes == 2)
@@ -583,10 +583,11 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, 
         for k in range(n):
             for c in range(o, o + 3):
                 r[k, c] = b[k, c] - ap[k, c]
-        nb[s] = math.sqrt(_dot(b, b, n, o))
-        if nb[s] == 0.0:
+        res[s] = math.sqrt(_dot(r, r, n, o))
+        if _dot(b, b, n, o) == 0.0:
             x[:, o:o + 3] = 0.0
-        elif math.sqrt(_dot(r, r, n, o)) > tol * nb[s]:
+            res[s] = 0.0
+        elif res[s] > thresh[s]:
             done[s] = False
             alldone = False
     if alldone:
@@ -613,7 +614,8 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, 
                 for c in range(o, o + 3):
                     x[k, c] += alpha * p[k, c]
                     r[k, c] -= alpha * ap[k, c]
-            if math.sqrt(_dot(r, r, n, o)) <= tol * nb[s]:
+            res[s] = math.sqrt(_dot(r, r, n, o))
+            if res[s] <= thresh[s]:
                 done[s] = True
             else:
                 alldone = False
@@ -633,6 +635,15 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, tol, 
                 for c in range(o, o + 3):
                     p[k, c] = z[k, c] + beta * p[k, c]
     return -1
+
+
+@njit(cache=True)
+def relative_thresholds(b, nlanes, tol, out):
+    """out[s] = tol ||b_s|| for the lanes of b (N, 6): the residual bounds of a relative tolerance."""
+    n = b.shape[0]
+    for s in range(nlanes):
+        out[s] = tol * math.sqrt(_dot(b, b, n, 3 * s))
+    return out
 
 
 def minimum_degree_order(n: int, pi: np.ndarray, pj: np.ndarray) -> np.ndarray:
@@ -728,5 +739,6 @@ class BlockCholesky:
     def solve(self, b: np.ndarray, x: np.ndarray, nlanes: int, tol: float, max_iter: int) -> int:
         """PCG (preconditioned by the thinned factor) on the permuted (N, 6) lanes of b, warm-started from x."""
         ws = [np.zeros_like(b) for _ in range(4)]
+        thresh = relative_thresholds(b, nlanes, tol, np.zeros(2))
         return int(pcg(self.n, self.diag, self.off, self.rowptr, self.col, self.pcolptr, self.prow, self.pval,
-                       self.dinv, nlanes, b, x, tol, max_iter, *ws))
+                       self.dinv, nlanes, b, x, thresh, max_iter, *ws, np.zeros(2)))

@@ -88,7 +88,10 @@ def _solve_coefficients(sim) -> np.ndarray:
 
 def _residual_after_step(sim):
     """Relative residuals ||R q - F|| / ||F|| of one step's solve, R and F assembled independently here at the
-    configuration the step starts from."""
+    configuration the step starts from. Per right-hand side (rate control; stress control with rate_solve 'split',
+    as always under Euler), or under stress control with 'predicted', where the solve is for the velocity at the
+    predicted rate g~ (integrator.solve_lanes), that of the velocity q = g qp + qi at the step's rate g against
+    ||g~ F_P + F_I||."""
     from reference_sim import integrator as itg
     from reference_sim.forces import loads
 
@@ -100,31 +103,57 @@ def _residual_after_step(sim):
           sim.fspring, fl)
     pi, pj = sim.pi.copy(), sim.pj.copy()
     sim._advance(10.0, max_steps=1)
-    if sim.params.control == "stress":
-        q, b = [sim.qp, sim.qi], [fl[0] + fl[1], fl[2] + fl[3]]
+    fp, fi = fl[0] + fl[1], fl[2] + fl[3]
+    g, g_pred = float(sim.sv[itg.V_GAMMA]), float(sim.sv[itg.V_GPRED])
+    if sim.params.control == "rate":
+        cases = [(sim.qp, sim.params.target * fp + fi, sim.params.target * fp + fi)]
+    elif sim.params.rate_solve_in_force == "split":
+        cases = [(sim.qp, fp, fp), (sim.qi, fi, fi)]
     else:
-        q, b = [sim.qp], [sim.params.target * (fl[0] + fl[1]) + fl[2] + fl[3]]
+        cases = [(g * sim.qp + sim.qi, g * fp + fi, g_pred * fp + fi)]
     res = []
-    for qs, bs in zip(q, b, strict=True):
+    for qs, bs, scale in cases:
         x = qs.reshape(n, 3)
         y = np.einsum("kab,kb->ka", diag, x)
         np.add.at(y, pi, np.einsum("pab,pb->pa", off, x[pj]))
         np.add.at(y, pj, np.einsum("pba,pb->pa", off, x[pi]))
-        res.append(np.linalg.norm(y.ravel() - bs) / np.linalg.norm(bs))
+        res.append(np.linalg.norm(y.ravel() - bs) / np.linalg.norm(scale))
     return np.array(res), int(sim.iv[itg.I_LASTIT])
 
 
-@pytest.mark.parametrize("integrator", ["implicit_springs", "euler"])
+@pytest.mark.parametrize("integrator,rate_solve", [("implicit_springs", "predicted"), ("implicit_springs", "split"),
+                                                   ("euler", "predicted")])
 @pytest.mark.parametrize("control,target", [("rate", 1.0), ("stress", 10.0)])
-def test_force_balance_residual_within_solver_tolerance(control, target, integrator):
+def test_force_balance_residual_within_solver_tolerance(control, target, integrator, rate_solve):
     from reference_sim import random_configuration
 
     sim = sim_of(random_configuration(150, 0.78, seed=4), control=control, target=target, solver_tol=1e-7,
-                 integrator=integrator)
+                 integrator=integrator, rate_solve=rate_solve)
     sim.advance_to(0.03)  # some contacts
+    # the predicted-rate solve: lane 0's tolerance plus the unit-rate lane's share, each at most tol ||g~ F_P + F_I||
+    bound = 2e-7 if control == "stress" and sim.params.rate_solve_in_force == "predicted" else 1e-7
     for _ in range(5):
         res, _ = _residual_after_step(sim)
-        assert np.all(res <= 1e-7 * (1 + 1e-6))
+        assert np.all(res <= bound * (1 + 1e-6))
+
+
+def test_rate_jump_resolves_the_unit_rate_lane():
+    """A jump of the target stress moves the shear rate far from its prediction: the unit-rate lane, good enough
+    for the small corrections of the steps before, is solved again (a second solve in the step), and the
+    velocity's residual stays within the bound."""
+    from reference_sim import random_configuration
+
+    sim = sim_of(random_configuration(150, 0.78, seed=4), control="stress", target=10.0, solver_tol=1e-7)
+    sim.advance_to(0.03)
+    _residual_after_step(sim)
+    solves = sim.stats["solves"]
+    _residual_after_step(sim)
+    assert sim.stats["solves"] == solves + 1  # a steady step: one solve
+    sim.params = sim.params.replace(target=30.0)
+    solves = sim.stats["solves"]
+    res, _ = _residual_after_step(sim)
+    assert sim.stats["solves"] == solves + 2
+    assert res[0] <= 2e-7 * (1 + 1e-6)
 
 
 def test_pair_forces_sum_to_zero_every_group():

@@ -48,8 +48,10 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 3.1e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 6.3e-5, tol 1e-10 (convergence check)", {"integrator": "euler", "disp_max": 1e-3 / 16,
                                                                  "solver_tol": 1e-10}),
-    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 1e-3; 2D: no sliding speed in the dt rule, "
-     "re-sticking)", {}),
+    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 1e-3, one solve at the predicted rate; 2D: no "
+     "sliding speed in the dt rule, re-sticking)", {}),
+    ("implicit_springs, F_I and F_P solved apart, each to tol (`rate_solve=split`, the solve before 2026-12-18)",
+     {"rate_solve": "split"}),
     ("implicit_springs without re-sticking (`restick=false`)", {"restick": False}),
     ("the previous defaults: the sliding contacts' speed in the dt rule, no re-sticking (`dt_sliding=current`)",
      {"dt_sliding": "current"}),
@@ -66,7 +68,7 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, disp_max 2.5e-4", {"integrator": "euler", "disp_max": 2.5e-4}),
 ]
-OTHER_SIGMA_ROWS = (0, 2, 3, 4, 6, 7, 9, 13)  # at sigma = 1 and 30: reference, defaults, options, larger steps, Euler
+OTHER_SIGMA_ROWS = (0, 2, 3, 4, 5, 7, 8, 10, 14)  # sigma = 1 and 30: reference, defaults, options, larger steps, Euler
 
 
 def _superlu_ms(sim) -> float:

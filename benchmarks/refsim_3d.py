@@ -32,7 +32,10 @@ EULER = [  # (label, overrides); the first is the reference
      {"integrator": "euler", "preconditioner": "thinned"}),
 ]
 IMPLICIT = [  # the defaults (also of --dim 3): implicit springs, stiff across the slip, re-sticking, PCG tol 1e-3
-    ("**defaults** (implicit_springs, disp_max 1e-3, tol 1e-3)", {"integrator": "implicit_springs"}),
+    ("**defaults** (implicit_springs, disp_max 1e-3, tol 1e-3, one solve at the predicted rate)",
+     {"integrator": "implicit_springs"}),
+    ("implicit_springs, F_I and F_P solved apart (`rate_solve=split`)",
+     {"integrator": "implicit_springs", "rate_solve": "split"}),
     ("implicit_springs without re-sticking", {"integrator": "implicit_springs", "restick": False}),
     ("implicit_springs, disp_max 5e-4", {"integrator": "implicit_springs", "disp_max": 5e-4}),
     ("implicit_springs, disp_max 1.5e-3", {"integrator": "implicit_springs", "disp_max": 1.5e-3}),

@@ -126,11 +126,11 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
     from its value two steps back (qi2, initial residual ~3 % against ~100 % from the last step); with implicit
     springs it is extrapolated (2 qi - qi2).
 
-    The preconditioner is refactorised when a solve cost more than the running average per solve since the last
-    factorisation, the factorisation counted as prm[P_FCOST] iterations (3D: or its estimated cost; incomplete:
-    its own work, sv[V_FWORK]), or more than prm[P_REFIT] (3D and incomplete: or a tenth of that cost); a failed
-    solve is retried once on a fresh factorisation. An incomplete factorisation that breaks down is replaced by
-    the exact one. Returns ST_OK, ST_SOLVER or ST_NOTSPD.
+    The solve is solve_refactoring's: the preconditioner is refactorised when a solve cost more than the running
+    average per solve since the last factorisation, the factorisation counted as prm[P_FCOST] iterations (3D: or
+    its estimated cost; incomplete: its own work, sv[V_FWORK]), or more than prm[P_REFIT] (3D and incomplete: or
+    a tenth of that cost; _count_solve); a failed solve is retried once on a fresh factorisation. An incomplete
+    factorisation that breaks down is replaced by the exact one. Returns ST_OK, ST_SOLVER or ST_NOTSPD.
     """
     n = perm.shape[0]
     stress_control = iprm[I_CONTROL] == 1
@@ -161,6 +161,30 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
         if sv[V_DGAM] > 0.0:
             thresh[1] = max(thresh[1], 0.5 * thresh[0] / sv[V_DGAM])
     res = np.zeros(2)
+    st = solve_refactoring(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, pcolptr, prow, pval,
+                           nlanes, bw, xw, thresh, r, z, p, ap, res, prm, iprm, sv, iv)
+    if st != ST_OK:
+        return st
+    sv[V_RES_P] = res[1]
+    for k in range(n):
+        o = 3 * perm[k]
+        for c in range(3):
+            if stress_control:
+                qi2[o + c] = qi[o + c]
+                qi[o + c] = xw[k, c] - g * xw[k, 3 + c] if predicted else xw[k, c]
+                qp[o + c] = xw[k, 3 + c]
+            else:
+                qp[o + c] = xw[k, c]
+    return ST_OK
+
+
+@njit(cache=True)
+def solve_refactoring(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, pcolptr, prow, pval, nlanes,
+                      bw, xw, thresh, r, z, p, ap, res, prm, iprm, sv, iv):
+    """PCG on the lanes of bw from xw to ``thresh`` (residual norms into ``res``), factorising first when due. A
+    failed solve is retried once on a fresh factorisation (the exact one, where the preconditioner is
+    incomplete). Counts the solve for the refactorisation rule (_count_solve). Returns ST_OK, ST_SOLVER or
+    ST_NOTSPD."""
     for attempt in range(2):
         if iv[I_REFACTOR] != 0:
             incomplete = prm[P_INCOMPLETE] > 0.0 and attempt == 0  # a retry takes the exact factor
@@ -178,21 +202,9 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
         iv[I_NSOLVE] += 1
         if its >= 0:
             _count_solve(its, off, pcolptr, colptr, prm, sv, iv)
-            break
+            return ST_OK
         iv[I_REFACTOR] = 1
-        if attempt == 1:
-            return ST_SOLVER
-    sv[V_RES_P] = res[1]
-    for k in range(n):
-        o = 3 * perm[k]
-        for c in range(3):
-            if stress_control:
-                qi2[o + c] = qi[o + c]
-                qi[o + c] = xw[k, c] - g * xw[k, 3 + c] if predicted else xw[k, c]
-                qp[o + c] = xw[k, 3 + c]
-            else:
-                qp[o + c] = xw[k, c]
-    return ST_OK
+    return ST_SOLVER
 
 
 @njit(cache=True)
@@ -215,8 +227,8 @@ def _count_solve(its, off, pcolptr, colptr, prm, sv, iv):
 
 
 @njit(cache=True)
-def refine_rate_lane(qp, qi, perm, rowptr, col, colptr, diag, off, pcolptr, prow, pval, dinv, r, z, p, ap, xw, bw,
-                     prm, iprm, sv, iv):
+def refine_rate_lane(qp, qi, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr, prow, pval,
+                     r, z, p, ap, xw, bw, prm, iprm, sv, iv):
     """After the shear rate g of a predicted-rate solve (solve_lanes): the unit-rate lane's residual r_P adds
     (g - g~) r_P to the residual of q = q~ + (g - g~) qp. Where that exceeds the bound of lane 0, re-solve qp until
     it does not (and not below tol ||F_P||) and rebuild qi = q~ - g~ qp. Returns (status, re-solved: the caller
@@ -230,13 +242,10 @@ def refine_rate_lane(qp, qi, perm, rowptr, col, colptr, diag, off, pcolptr, prow
     n = perm.shape[0]
     thresh = np.array([math.inf, max(sv[V_BOUND_P], sv[V_BOUND] / dg)])
     res = np.zeros(2)
-    its = pcg(n, diag, off, rowptr, col, pcolptr, prow, pval, dinv, 2, bw, xw, thresh, iprm[I_MAXIT], r, z, p, ap,
-              res)
-    iv[I_NSOLVE] += 1
-    if its < 0:
-        iv[I_REFACTOR] = 1
-        return ST_SOLVER, False
-    _count_solve(its, off, pcolptr, colptr, prm, sv, iv)
+    st = solve_refactoring(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, pcolptr, prow, pval, 2,
+                           bw, xw, thresh, r, z, p, ap, res, prm, iprm, sv, iv)
+    if st != ST_OK:
+        return st, False
     sv[V_RES_P] = res[1]
     g = sv[V_GPRED]
     for k in range(n):
@@ -458,8 +467,8 @@ def run_steps(pos, angle, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel
         if st == ST_OK:
             st = shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st == ST_OK:
-            st, again = refine_rate_lane(qp, qi, perm, rowptr, col, colptr, diag, off, pcolptr, prow, pval, dinv, r, z,
-                                         p, ap, xw, bw, prm, iprm, sv, iv)
+            st, again = refine_rate_lane(qp, qi, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv,
+                                         pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
             if again:
                 st = shear_rate(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st != ST_OK:

@@ -106,8 +106,8 @@ def run_steps_3d(pos, radii, pi, pj, sc, nvec, rr, hh, kimg, state, xi, wrel, pc
         if st == ST_OK:
             st = shear_rate_3d(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st == ST_OK:
-            st, again = refine_rate_lane(qp, qi, perm, rowptr, col, colptr, diag, off, pcolptr, prow, pval, dinv, r, z,
-                                         p, ap, xw, bw, prm, iprm, sv, iv)
+            st, again = refine_rate_lane(qp, qi, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv,
+                                         pcolptr, prow, pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv)
             if again:
                 st = shear_rate_3d(pos, ly, pi, pj, nvec, rr, kimg, pcs, mode, frep, fspring, qp, qi, prm, iprm, sv)
         if st != ST_OK:

@@ -108,6 +108,12 @@ def solve_coefficients(radii, pi, pj, state, mode, pc, pce, xi, prm, sv):
 
 
 @njit(cache=True)
+def predicts_rate(prm, iprm):
+    """Whether the step solves at the predicted rate (stress control with Params.rate_solve 'predicted' in force)."""
+    return iprm[I_CONTROL] == 1 and prm[P_PREDICT] > 0.0
+
+
+@njit(cache=True)
 def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, off, lrow, lval, dinv, pcolptr, prow,
                 pval, r, z, p, ap, xw, bw, prm, iprm, sv, iv):
     """Solve the assembled R (diag, off) for the loads ``fl``: qp <- R^{-1}(gamma F_P + F_I) under rate control
@@ -134,7 +140,7 @@ def solve_lanes(fl, qp, qi, qi2, perm, rowptr, col, parent, colptr, t0, diag, of
     """
     n = perm.shape[0]
     stress_control = iprm[I_CONTROL] == 1
-    predicted = stress_control and prm[P_PREDICT] > 0.0
+    predicted = predicts_rate(prm, iprm)
     extrapolate = prm[P_IMPL] > 0.0
     g = sv[V_GAMMA] if predicted else prm[P_TARGET]
     # permuted lanes: stress control lane 0 = F_I or the predicted-rate load (the slower one), lane 1 = F_P
@@ -233,7 +239,7 @@ def refine_rate_lane(qp, qi, perm, rowptr, col, parent, colptr, t0, diag, off, l
     (g - g~) r_P to the residual of q = q~ + (g - g~) qp. Where that exceeds the bound of lane 0, re-solve qp until
     it does not (and not below tol ||F_P||) and rebuild qi = q~ - g~ qp. Returns (status, re-solved: the caller
     recomputes the shear rate)."""
-    if not (iprm[I_CONTROL] == 1 and prm[P_PREDICT] > 0.0):
+    if not predicts_rate(prm, iprm):
         return ST_OK, False
     dg = abs(sv[V_GAMMA] - sv[V_GPRED])
     sv[V_DGAM] = dg

@@ -251,8 +251,10 @@ class SimulationBase:
         old = {k: getattr(self, k) for k in self._PAIR_STATE}
         p = self.params
         self._set_pairs(*self._find_pairs(self.pos, self.radii, *self.box, self.shear_offset, p.lub_max_gap, p.skin))
-        new_key = self.pi * self.n + self.pj
-        if np.setdiff1d(old_key[old["mode"] != 0], new_key).size:
+        new_key = self.pi * self.n + self.pj  # both key lists ascend (find_pairs sorts its pairs)
+        interacting = old_key[old["mode"] != 0]
+        found = np.minimum(np.searchsorted(new_key, interacting), max(new_key.size - 1, 0))
+        if interacting.size and (new_key.size == 0 or np.any(new_key[found] != interacting)):
             raise SimulationError("neighbour list lost an interacting pair", self.strain, self.step,
                                   "skin bookkeeping")
         loc = np.minimum(np.searchsorted(old_key, new_key), max(old_key.size - 1, 0))

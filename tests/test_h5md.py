@@ -66,6 +66,22 @@ def test_layout_follows_h5md(tmp_path):
         assert h5["parameters/mu"][()] == 0.5
 
 
+@pytest.mark.parametrize("block, tilt_from", [(256, 1), (2, 3), (1, 2)])
+def test_tilt_after_untilted_frames_converts_buffered_and_flushed_edges(tmp_path, monkeypatch, block, tilt_from):
+    """A box that becomes tilted after untilted frames (a sheared run's first frame has no offset yet) turns the
+    edge vectors into matrices, whether the untilted frames are still buffered or already in the file."""
+    from cfntool_plugins.h5md import writer as h5md_writer
+
+    monkeypatch.setattr(h5md_writer, "BLOCK_FRAMES", block)
+    frames = make_frames([1, 2, 3, 4, 5], tilt_from=tilt_from)
+    path = tmp_path / "t.h5md"
+    write_h5md(frames, path)
+    for a, b in zip(frames, H5MDTrajectory(path), strict=True):
+        assert a == b and np.array_equal(a.box.matrix, b.box.matrix)
+    with h5py.File(path) as h5:
+        assert h5["particles/all/box/edges/value"].shape == (5, 2, 2)
+
+
 def test_writer_is_atomic_and_resumable(tmp_path):
     path = tmp_path / "run.h5md"
     frames = make_frames([1, 2, 3, 4])

@@ -75,6 +75,8 @@ class H5MDWriter:
         self._block: dict[str, tuple[list[tuple[int, np.ndarray]], Any, Any]] = {}  # name -> (rows, dtype, fill)
         self._block_steps: list[tuple[int, float]] = []  # (step, time) of the buffered frames
         self._block_bytes = 0
+        self._ndim: dict[str, int] = {}  # element -> dimensions of its value (frame axis included), once known
+        self._box_ready = False  # the box group and its attributes exist
         self._particle_properties: dict[str, Signature] | None = None  # set by the first frame
         self._contact_properties: dict[str, Signature] | None = None  # set by the first frame with contacts
         if resume and self.tmp.exists():
@@ -147,10 +149,18 @@ class H5MDWriter:
         self._block_bytes += value.nbytes
 
     def _stored_ndim(self, name: str) -> int:
-        """Dimensions of element ``name``'s value (frame axis included), buffered or in the file; 0 if none."""
-        if name in self._block:
-            return self._block[name][0][0][1].ndim + 1
-        return self.h5[f"{name}/value"].ndim if name in self.h5 else 0
+        """Dimensions of element ``name``'s value (frame axis included), buffered or in the file; 0 if none.
+        Remembered once known: an HDF5 lookup costs tens of microseconds and a frame makes about 30."""
+        ndim = self._ndim.get(name)
+        if ndim is None:
+            if name in self._block:
+                ndim = self._block[name][0][0][1].ndim + 1
+            elif name in self.h5:
+                ndim = self.h5[f"{name}/value"].ndim
+            else:
+                return 0
+            self._ndim[name] = ndim
+        return ndim
 
     def flush(self) -> None:
         """Write the buffered frames: each element resized once, its new rows (``fill`` where a frame lacks it)
@@ -189,6 +199,7 @@ class H5MDWriter:
             for rows, _, _ in self._block.values():
                 rows[:] = [(row, value) for row, value in rows if row != self.n_frames]
             self._block = {name: entry for name, entry in self._block.items() if entry[0]}
+            self._ndim = {}  # an element whose only row was this frame's is unknown again
             raise
 
     def _write(self, frame: Frame) -> None:
@@ -239,17 +250,24 @@ class H5MDWriter:
     def _write_box(self, frame: Frame) -> None:
         box = frame.box
         d = box.dimension
-        box_group = self.h5.require_group(f"{PARTICLES}/box")
-        if "dimension" not in box_group.attrs:
-            box_group.attrs["dimension"] = d
-            box_group.attrs["boundary"] = np.array(
-                ["periodic" if p else "none" for p in box.periodic], dtype=h5_string_dtype()
-            )
+        if not self._box_ready:
+            box_group = self.h5.require_group(f"{PARTICLES}/box")
+            if "dimension" not in box_group.attrs:
+                box_group.attrs["dimension"] = d
+                box_group.attrs["boundary"] = np.array(
+                    ["periodic" if p else "none" for p in box.periodic], dtype=h5_string_dtype()
+                )
+            self._box_ready = True
         tilted = bool(np.any(box.tilt != 0))
         edges_name = f"{PARTICLES}/box/edges"
         if tilted and self._stored_ndim(edges_name) == 2:
-            self.flush()
-            self._edges_to_matrix(edges_name)
+            if edges_name in self.h5:
+                self.flush()
+                self._edges_to_matrix(edges_name)
+            else:  # only buffered rows (a sheared run's first frame has no tilt yet): no flush needed
+                rows, dtype, fill = self._block[edges_name]
+                self._block[edges_name] = ([(row, np.diag(v)) for row, v in rows], dtype, fill)
+                self._ndim[edges_name] = 3
         as_matrix = tilted or self._stored_ndim(edges_name) == 3
         self._put(edges_name, box.matrix.T.copy() if as_matrix else box.lengths, frame, np.nan)
         self._put(f"{PARTICLES}/box/offset", box.origin, frame, np.nan)
@@ -266,6 +284,7 @@ class H5MDWriter:
         for key, data in (("step", steps), ("time", times)):
             group[key].resize((len(data),))
             group[key][...] = data
+        self._ndim[name] = 3
 
     def _write_contacts(self, frame: Frame) -> dict[str, Signature] | None:
         """The contacts' pairs (as ids), forces, states and properties; unknown states are not written (the

@@ -79,6 +79,35 @@ def test_checkpoint_resume_is_bit_for_bit(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))  # the atomic write left no temp file
 
 
+@pytest.mark.parametrize("drop", ["interacting", "far"])
+def test_rebuild_that_loses_an_interacting_pair_is_an_error(drop):
+    """A new neighbour list without a pair that interacts (lubrication or contact) stops the run with the cause
+    (the skin bookkeeping failed); one without only a non-interacting candidate carries on, the other pairs'
+    state kept."""
+    from reference_sim import SimulationError
+
+    sim = make()
+    sim.advance_to(0.01)
+    victim = int(np.flatnonzero(sim.mode != 0 if drop == "interacting" else sim.mode == 0)[0])
+    lost = (int(sim.pi[victim]), int(sim.pj[victim]))
+    before = {(int(i), int(j)): int(m) for i, j, m in zip(sim.pi, sim.pj, sim.mode)}
+    find = sim._find_pairs
+
+    def without_victim(*args):
+        pi, pj = find(*args)
+        keep = ~((pi == lost[0]) & (pj == lost[1]))
+        return pi[keep], pj[keep]
+
+    sim._find_pairs = without_victim
+    if drop == "interacting":
+        with pytest.raises(SimulationError, match="lost an interacting pair"):
+            sim._rebuild()
+        return
+    sim._rebuild()
+    assert lost not in set(zip(sim.pi.tolist(), sim.pj.tolist()))
+    assert all(before[(int(i), int(j))] == int(m) for i, j, m in zip(sim.pi, sim.pj, sim.mode))
+
+
 def test_stiffness_modes():
     from reference_sim import Params
 

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from tests.reference_sim.dense_resistance import matrix
+
+ORACLE_CONFIG = Path(__file__).parents[1] / "fixtures" / "validation" / "D2N500VF0.76Bidi1.4_0.5Square_1_.dat"
 
 
 @pytest.fixture(scope="module")
@@ -187,18 +191,20 @@ def test_preconditioner_defaults():
     assert Params(precond_drop=0.02).precond_drop_in_force == 0.02
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, 3, "oracle"])
 def test_minimum_degree_order_is_superlus_order_of_the_graph_laplacian(dim):
-    """The order built from the CSC pattern directly is SuperLU's MMD order of the dense graph Laplacian + I of the
-    solver's block graph (3D: two nodes per sphere), and a permutation."""
+    """The order built from the CSC pattern directly (and taken from an incomplete factor) is SuperLU's MMD order
+    of the full LU of the dense graph Laplacian + I of the solver's block graph (3D: two nodes per sphere), and a
+    permutation; also on the N = 500 oracle configuration."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spl
 
-    from reference_sim import Params, random_configuration, random_configuration_3d
+    from reference_sim import Params, random_configuration, random_configuration_3d, read_lfdem_config
     from reference_sim.dimension import new_simulation
     from reference_sim.solver import minimum_degree_order
 
-    cfg = random_configuration(60, 0.76, seed=5) if dim == 2 else random_configuration_3d(40, 0.5, seed=5)
+    cfg = (random_configuration(60, 0.76, seed=5) if dim == 2 else random_configuration_3d(40, 0.5, seed=5)
+           if dim == 3 else read_lfdem_config(ORACLE_CONFIG))
     sim = new_simulation(cfg, Params.preset("lfdem"))
     nodes, pi, pj = sim._solver_graph()
     adjacency = np.zeros((nodes, nodes))

@@ -4,6 +4,7 @@ Usage: python benchmarks/lfdem_side_by_side.py [--lfdem PATH] [--sigma 1 10 30] 
        [--dim 2|3] [--config FILE | --n N --phi PHI --seed SEED] [--nice N] [--set KEY=VALUE ...]
        [--variant KEY=VALUE[,KEY=VALUE] ...] [--rounds R] [--beside] [--json FILE] [--out FILE]
        python benchmarks/lfdem_side_by_side.py --summarise-lfdem DIR [DIR ...] [--from-strain S]
+       python benchmarks/lfdem_side_by_side.py --pool JSON [JSON ...] [--out FILE]
 
 For each target stress sigma both programs shear the configuration (default: the LF-DEM-generated N = 500, phi 0.76
 oracle configuration) from strain 0 to L under stress control, with LF-DEM's default parameters (reference_sim's
@@ -16,7 +17,14 @@ with strain >= S, with standard errors from 5 batch means. LF-DEM's frames are r
 its printed states undercount sliding contacts (docs/formats.md), cfntool's are the state before the output.
 
 The LF-DEM measurement is stored in ``--json`` (default benchmarks/lfdem_side_by_side.json, with date, machine and
-command). Without ``--lfdem`` only cfntool runs, and the table quotes that stored measurement.
+command), with cfntool's median runs beside it. Without ``--lfdem`` only cfntool runs, and the table quotes that
+stored measurement.
+
+One trajectory is not the programs' ratio: over a short run a trajectory's CPU per strain follows the rheology it
+happens to pass through (the step follows the particles' speeds). Two cfntool trajectories of the oracle
+configuration that part at round-off level took 14 992 and 16 880 steps over strain 0-1.5 (viscosity 356 and 479
+over 1-1.5). ``--pool`` combines the records of several trajectories (``--seed 2``, ``3``, ... each with its own
+``--json``) into both programs' mean CPU per strain and the ratio of the means.
 
 ``--dim 3``: the same in 3D, from a configuration written by cfntool (LF-DEM's own generator aborts in 3D):
 ``random_configuration_3d(--n, --phi, --seed)`` (default N = 500, phi 0.55, seed 1) in LF-DEM's format
@@ -217,6 +225,11 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start"
 
 
+def thousands(x: float) -> str:
+    """A count with a space between thousands: 25 094."""
+    return f"{x:,.0f}".replace(",", " ")
+
+
 def pm(stat, digits: int) -> str:
     mean, se = stat
     return f"{mean:.{digits}g}±{se:.2g}" if math.isfinite(se) else f"{mean:.{digits}g}"
@@ -237,8 +250,8 @@ def table_lines(lf: dict[float, dict], cf: dict[tuple[float, str], dict]) -> lis
     row("frames averaged (strain window) LF-DEM / cfntool", lambda c: lfv(
         c, lambda r: f"{r['frames']} ({r['window'][0]:.2f}-{r['window'][1]:.2f})") + " / " +
         f"{cf[c]['frames']} ({cf[c]['window'][0]:.2f}-{cf[c]['window'][1]:.2f})")
-    row("LF-DEM steps per strain", lambda c: lfv(c, lambda r: f"{r['steps_per_strain']:,.0f}".replace(",", " ")))
-    row("cfntool steps per strain", lambda c: f"{cf[c]['steps_per_strain']:,.0f}".replace(",", " "))
+    row("LF-DEM steps per strain", lambda c: lfv(c, lambda r: thousands(r["steps_per_strain"])))
+    row("cfntool steps per strain", lambda c: thousands(cf[c]["steps_per_strain"]))
     row("LF-DEM CPU s per strain (whole process)", lambda c: lfv(c, lambda r: f"{r['cpu_per_strain']:.1f}"))
     row("cfntool CPU s per strain (whole process)", lambda c: f"{cf[c]['cpu_per_strain']:.2f}" + (
         " (median of " + ", ".join(f"{x:.2f}" for x in cf[c]["all_cpu_per_strain"]) + ")"
@@ -260,6 +273,45 @@ def median_run(runs: list[dict]) -> dict:
     (``all_cpu_per_strain``); the runs are the same trajectory, so only their CPU differs."""
     ranked = sorted(runs, key=lambda r: r["cpu_per_strain"])
     return {**ranked[(len(ranked) - 1) // 2], "all_cpu_per_strain": [r["cpu_per_strain"] for r in runs]}
+
+
+def pool_lines(records: list[tuple[str, dict]]) -> list[str]:
+    """Several trajectories, each a record written by a run with --lfdem (LF-DEM's run and cfntool's median run
+    beside it, default variant): per trajectory and stress the CPU and steps per strain of both and their ratio,
+    then per stress the mean CPU per strain of each program over the trajectories (standard error from their
+    spread) and the ratio of the means. One trajectory's CPU per strain over a short run moves with the rheology it
+    happens to go through (steps per strain follow the particles' speeds), so the ratio of one trajectory is not
+    the programs' ratio."""
+    sigmas = sorted({float(k) for _, r in records for k in r["runs"]})
+    lines = ["| trajectory (configuration) | sigma | LF-DEM steps / CPU s per strain | cfntool steps / CPU s per "
+             "strain | viscosity LF-DEM / cfntool | ratio |", "|---|---|---|---|---|---|"]
+    pooled: dict[float, list[tuple[float, float]]] = {s: [] for s in sigmas}
+    for name, rec in records:
+        for s in sigmas:
+            lf, cf = rec["runs"].get(f"{s:g}"), rec.get("cfntool", {}).get(f"{s:g}")
+            if lf is None or cf is None:
+                continue
+            pooled[s].append((lf["cpu_per_strain"], cf["cpu_per_strain"]))
+            lines.append(f"| {name} ({rec['config']}, {rec['date']}) | {s:g} | {thousands(lf['steps_per_strain'])} / "
+                         f"{lf['cpu_per_strain']:.1f} | {thousands(cf['steps_per_strain'])} / "
+                         f"{cf['cpu_per_strain']:.2f} | {pm(lf['viscosity'], 3)} / {pm(cf['viscosity'], 3)} | "
+                         f"{lf['cpu_per_strain'] / cf['cpu_per_strain']:.1f}x |")
+    lines += ["", "| sigma | trajectories | LF-DEM mean CPU s per strain | cfntool mean CPU s per strain | ratio of "
+              "the means | range of the trajectories' ratios |", "|---|---|---|---|---|---|"]
+    for s in sigmas:
+        if not pooled[s]:
+            continue
+        a = np.array(pooled[s])
+        n = len(a)
+        mean = a.mean(axis=0)
+        se = a.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(2, math.nan)
+        ratio = mean[0] / mean[1]
+        rel = math.sqrt((se[0] / mean[0]) ** 2 + (se[1] / mean[1]) ** 2) if n > 1 else math.nan
+        each = a[:, 0] / a[:, 1]
+        lines.append(f"| {s:g} | {n} | {pm((mean[0], se[0]), 3)} | {pm((mean[1], se[1]), 3)} | "
+                     f"{ratio:.1f}x" + (f" ± {ratio * rel:.1f}" if n > 1 else "") +
+                     f" | {each.min():.1f}-{each.max():.1f}x |")
+    return lines
 
 
 def separation(a, b) -> float:
@@ -290,6 +342,10 @@ def main() -> None:
                     help="only print the rheology over strain >= --from-strain of the LF-DEM output in each DIR (runs "
                          "made by hand with this script's parameters, possibly stopped early or restarted with "
                          "LF_DEM -c), and of them all as independent trajectories, then exit")
+    ap.add_argument("--pool", type=Path, nargs="+", metavar="JSON",
+                    help="only combine records written by runs with --lfdem (one trajectory each, e.g. --seed 2, 3, "
+                         "4): both programs' mean CPU per strain over the trajectories and the ratio of the means; "
+                         "the fragment goes to --out (default: print only)")
     ap.add_argument("--sigma", type=float, nargs="+", default=[1.0, 10.0, 30.0], help="target stresses")
     ap.add_argument("--strain", type=float, default=2.0, help="strain run from the configuration")
     ap.add_argument("--from-strain", type=float, default=1.0, help="frames averaged: strain >= this")
@@ -315,6 +371,18 @@ def main() -> None:
     ap.add_argument("--out", type=Path, help="markdown fragment (docs/performance.md gathers it; default "
                     "docs/performance_refsim_lfdem.md, in 3D performance_refsim_lfdem_3d.md); '-' for none")
     args = ap.parse_args()
+    if args.pool:
+        records = [(path.stem, json.loads(path.read_text())) for path in args.pool]
+        missing = [name for name, rec in records if "cfntool" not in rec]
+        if missing:
+            ap.error(f"--pool: {', '.join(missing)} hold LF-DEM's runs only (written before records kept cfntool's)")
+        text = "\n".join(["## " + (args.title or "LF-DEM side by side over several trajectories"), "",
+                          "Pooled with `python benchmarks/lfdem_side_by_side.py " + shlex.join(sys.argv[1:])
+                          + "`; each record's command is in its file.", "", *pool_lines(records)]) + "\n"
+        print(text)
+        if args.out and str(args.out) != "-":
+            args.out.write_text(text)
+        return
     if args.config and (args.n is not None or args.phi is not None):
         ap.error("--config and a random configuration (--n, --phi) exclude each other")
     generated = args.config is None and (args.dim == 3 or args.n is not None or args.phi is not None)
@@ -387,7 +455,6 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                              f"{args.from_strain:g}" + flags + (f" --nice {args.nice}" if args.nice else "")
                              + (" --beside" if args.beside else ""),
                   "runs": {f"{s:g}": r for s, r in lf.items()}}
-        args.json.write_text(json.dumps(stored, indent=1) + "\n")
     elif stored:
         recorded = stored.get("config_sha256") or sha256(CONFIG)  # the record without a digest is of CONFIG
         if recorded != digest:
@@ -400,6 +467,9 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
             for s in args.sigma:
                 cfntool_round(s)
     cf = {c: median_run(r) for c, r in runs.items()}
+    if args.lfdem:  # LF-DEM's runs, and cfntool's beside them (--pool combines several such records)
+        stored["cfntool"] = {f"{s:g}" + (f" {v}" if v else ""): run for (s, v), run in cf.items()}
+        args.json.write_text(json.dumps(stored, indent=1) + "\n")
     counted = ("steps and rheology over the averaging window" if args.from_strain >= 1.0 else "rheology over "
                "the averaging window, steps per strain over the whole run (LF-DEM counts steps from strain 1 on only)")
     lines = ["## " + (args.title or "LF-DEM side by side" + (", 3D" if args.dim == 3 else "")), "",

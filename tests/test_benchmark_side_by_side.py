@@ -1,0 +1,35 @@
+"""benchmarks/lfdem_side_by_side.py --pool: several trajectories' records combined into the ratio of the means."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "lfdem_side_by_side.py"
+
+
+@pytest.fixture(scope="module")
+def side_by_side():
+    spec = importlib.util.spec_from_file_location("lfdem_side_by_side", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def record(config, lfdem_cpu, cfntool_cpu):
+    run = {"steps_per_strain": 1000.0, "viscosity": (100.0, 5.0)}
+    return {"config": config, "date": "2026-12-18", "runs": {"10": {**run, "cpu_per_strain": lfdem_cpu}},
+            "cfntool": {"10": {**run, "cpu_per_strain": cfntool_cpu}}}
+
+
+def test_pool_gives_the_ratio_of_the_mean_cpu_with_its_error(side_by_side):
+    """By hand: LF-DEM 200 and 300, cfntool 4 and 5 CPU s per strain: means 250 +- 50 and 4.5 +- 0.5, ratio
+    55.6x with relative error sqrt(0.2^2 + (1/9)^2) = 0.229, so +- 12.7; the trajectories' own ratios 50x and 60x."""
+    lines = side_by_side.pool_lines([("a", record("c1.dat", 200.0, 4.0)), ("b", record("c2.dat", 300.0, 5.0))])
+    assert "| a (c1.dat, 2026-12-18) | 10 | 1 000 / 200.0 | 1 000 / 4.00 | 100±5 / 100±5 | 50.0x |" in lines
+    assert lines[-1] == "| 10 | 2 | 250±50 | 4.5±0.5 | 55.6x ± 12.7 | 50.0-60.0x |"
+
+
+def test_pool_of_one_trajectory_has_no_error(side_by_side):
+    lines = side_by_side.pool_lines([("a", record("c1.dat", 200.0, 4.0))])
+    assert lines[-1] == "| 10 | 1 | 200 | 4 | 50.0x | 50.0-50.0x |"

@@ -453,7 +453,8 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                   "command": f"python benchmarks/lfdem_side_by_side.py --lfdem {args.lfdem} --sigma "
                              f"{' '.join(f'{s:g}' for s in args.sigma)} --strain {args.strain:g} --from-strain "
                              f"{args.from_strain:g}" + flags + (f" --nice {args.nice}" if args.nice else "")
-                             + (" --beside" if args.beside else ""),
+                             + (" --beside" if args.beside else "")
+                             + (f" --json {args.json}" if args.json not in (STORE, STORE_3D) else ""),
                   "runs": {f"{s:g}": r for s, r in lf.items()}}
     elif stored:
         recorded = stored.get("config_sha256") or sha256(CONFIG)  # the record without a digest is of CONFIG

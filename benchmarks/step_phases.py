@@ -160,9 +160,12 @@ def main() -> None:
                                  check=True, capture_output=True, text=True).stdout
             rows.append(json.loads(out.strip().splitlines()[-1]))
     sigmas = " ".join(f"{s:g}" for s in args.sigma)
-    text = "\n".join([f"Measured with `python benchmarks/step_phases.py --sigma {sigmas} --window {args.window:g}` on: "
-                      f"{platform.processor() or platform.machine()}, "
-                      f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.", "", *table(rows)]) + "\n"
+    from lfdem_side_by_side import machine  # this directory is the script's
+
+    text = "\n".join(["## reference_sim: where a time step goes", "",
+                      f"Measured with `python benchmarks/step_phases.py --sigma {sigmas} --window {args.window:g}` on: "
+                      f"{machine()}, Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.", "",
+                      *table(rows)]) + "\n"
     print(text)
     if args.out:
         Path(args.out).write_text(text)

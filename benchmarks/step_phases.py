@@ -98,24 +98,24 @@ def measure(sigma: float, window: float) -> dict:
     sim = Simulation(read_lfdem_config(CONFIG), Params.preset("lfdem", control="stress", target=sigma))
     sim.advance_to(1.01)
     sim.sv[FIRST:] = 0.0
-    stats0, step0, cpu = dict(sim.stats), sim.step, 0.0
+    stats0, step0, cpu = dict(sim.stats), sim.step, [0.0]
+    step_loop = sim._advance
+
+    def timed(*args: float) -> int:  # only the step loop's calls count, not the rebuilds between them
+        t = time.process_time()
+        status = step_loop(*args)
+        cpu[0] += time.process_time() - t
+        return status
+
+    sim._advance = timed
     for k in range(1, int(round(window / 0.01)) + 1):
-        while True:  # advance_to's loop, with only the step loop's calls timed
-            t = time.process_time()
-            status = sim._advance(1.01 + 0.01 * k)
-            cpu += time.process_time() - t
-            if status == itg.ST_OUTPUT:
-                break
-            if status == itg.ST_REBUILD:
-                sim._rebuild()
-            elif status != itg.ST_CHUNK:
-                sim._raise(status)
+        sim.advance_to(1.01 + 0.01 * k)
         sim.evaluate()  # the output between two calls, as in a run
     cycles = sim.sv[FIRST:]
     loop = float(cycles[:len(PHASES)].sum())
     stats = sim.stats
     steps = sim.step - step0
-    return {"sigma": sigma, "steps": steps, "ms_per_step": 1e3 * cpu / steps,
+    return {"sigma": sigma, "steps": steps, "ms_per_step": 1e3 * cpu[0] / steps,
             "shares": {name: float(c) / loop for name, c in zip(PHASES + SOLVER, cycles)},
             "solves_per_step": (stats["solves"] - stats0["solves"]) / steps,
             "iterations_per_solve": (stats["pcg_iterations"] - stats0["pcg_iterations"])

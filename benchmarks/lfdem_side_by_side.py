@@ -373,9 +373,10 @@ def main() -> None:
     args = ap.parse_args()
     if args.pool:
         records = [(path.stem, json.loads(path.read_text())) for path in args.pool]
-        missing = [name for name, rec in records if "cfntool" not in rec]
+        missing = [str(path) for path, (_, rec) in zip(args.pool, records) if "cfntool" not in rec]
         if missing:
-            ap.error(f"--pool: {', '.join(missing)} hold LF-DEM's runs only (written before records kept cfntool's)")
+            ap.error(f"--pool: {', '.join(missing)}: LF-DEM's runs only, no \"cfntool\" entry (written before the "
+                     "records kept cfntool's runs); rerun that trajectory with --lfdem")
         text = "\n".join(["## " + (args.title or "LF-DEM side by side over several trajectories"), "",
                           "Pooled with `python benchmarks/lfdem_side_by_side.py " + shlex.join(sys.argv[1:])
                           + "`; each record's command is in its file.", "", *pool_lines(records)]) + "\n"
@@ -456,6 +457,7 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                              + (" --beside" if args.beside else "")
                              + (f" --json {args.json}" if args.json not in (STORE, STORE_3D) else ""),
                   "runs": {f"{s:g}": r for s, r in lf.items()}}
+        args.json.write_text(json.dumps(stored, indent=1) + "\n")  # kept even if a cfntool run fails later
     elif stored:
         recorded = stored.get("config_sha256") or sha256(CONFIG)  # the record without a digest is of CONFIG
         if recorded != digest:
@@ -468,7 +470,7 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
             for s in args.sigma:
                 cfntool_round(s)
     cf = {c: median_run(r) for c, r in runs.items()}
-    if args.lfdem:  # LF-DEM's runs, and cfntool's beside them (--pool combines several such records)
+    if args.lfdem:  # and cfntool's runs beside LF-DEM's (--pool combines several such records)
         stored["cfntool"] = {f"{s:g}" + (f" {v}" if v else ""): run for (s, v), run in cf.items()}
         args.json.write_text(json.dumps(stored, indent=1) + "\n")
     counted = ("steps and rheology over the averaging window" if args.from_strain >= 1.0 else "rheology over "

@@ -95,6 +95,14 @@ class Snapshot:
     extra: dict[str, float] = field(default_factory=dict)
 
 
+def _lookup(sorted_keys: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where each of ``keys`` sits in the ascending ``sorted_keys`` (clipped to a valid index) and whether it is
+    there."""
+    loc = np.minimum(np.searchsorted(sorted_keys, keys), max(sorted_keys.size - 1, 0))
+    hit = sorted_keys[loc] == keys if sorted_keys.size else np.zeros(keys.size, bool)
+    return loc, hit
+
+
 class SimulationBase:
     """LF-DEM's model (lubrication + contacts + repulsion, overdamped, Lees-Edwards shear) in ``DIM`` dimensions.
 
@@ -252,13 +260,10 @@ class SimulationBase:
         p = self.params
         self._set_pairs(*self._find_pairs(self.pos, self.radii, *self.box, self.shear_offset, p.lub_max_gap, p.skin))
         new_key = self.pi * self.n + self.pj  # both key lists ascend (find_pairs sorts its pairs)
-        interacting = old_key[old["mode"] != 0]
-        found = np.minimum(np.searchsorted(new_key, interacting), max(new_key.size - 1, 0))
-        if interacting.size and (new_key.size == 0 or np.any(new_key[found] != interacting)):
+        if not _lookup(new_key, old_key[old["mode"] != 0])[1].all():
             raise SimulationError("neighbour list lost an interacting pair", self.strain, self.step,
                                   "skin bookkeeping")
-        loc = np.minimum(np.searchsorted(old_key, new_key), max(old_key.size - 1, 0))
-        hit = old_key[loc] == new_key if old_key.size else np.zeros(new_key.size, bool)
+        loc, hit = _lookup(old_key, new_key)
         for k, arr in old.items():
             getattr(self, k)[hit] = arr[loc[hit]]
         self.disp[:] = 0.0

@@ -29,9 +29,14 @@ from numba import njit
 # comparisons with NaN.
 _FAST = {"contract"}
 _DENSE = {"contract", "reassoc"}
-# In the hot loops indices are cast to unsigned (np.uint64) where they only index arrays: numba then drops
+# In the hot loops indices are cast to unsigned (_U, np.uint64) where they only index arrays: numba then drops
 # its negative-index wraparound, 5-14 % of the sweep, matvec and factorisation time (results bitwise equal).
 # Unsigned values must not meet signed ones in arithmetic (numba would promote the mix to float).
+# The kernels also index flat views (reshape(-1)) of the block arrays (k, 3, 3) and vectors (N, 6) at 9 k and
+# 6 k: numba does not know the trailing sides are 3 and 6, so 3D/2D indexing multiplies by them at run time and
+# sets up every short inner loop with a handful of such products (flat: the preconditioner's sweeps 17 % faster,
+# the matvec 10 %; results bitwise equal).
+_U = np.uint64
 _VISIT_WORK = 3  # factorize: a visit of the exact pattern (ereach, zero test) costs about 3 block products (3D)
 MAX_ROOT = 200  # particles in the dense root block at most (its workspace is (3 MAX_ROOT)^2 doubles)
 
@@ -187,16 +192,17 @@ def dense_cholesky(a, m):
 
 
 @njit(cache=True, inline="always")
-def _block(a, q):
-    """Block a[q] (3x3) as nine scalars, row-major; inlined, they stay in registers."""
-    return (a[q, 0, 0], a[q, 0, 1], a[q, 0, 2], a[q, 1, 0], a[q, 1, 1], a[q, 1, 2],
-            a[q, 2, 0], a[q, 2, 1], a[q, 2, 2])
+def _block(a, b):
+    """The 3x3 block at offset ``b`` (unsigned) of a flat block array, as nine scalars, row-major; inlined, they
+    stay in registers."""
+    return (a[b], a[b + _U(1)], a[b + _U(2)], a[b + _U(3)], a[b + _U(4)], a[b + _U(5)], a[b + _U(6)],
+            a[b + _U(7)], a[b + _U(8)])
 
 
 @njit(cache=True, inline="always")
-def _lower(a, k):
-    """Lower triangle of block a[k] as (00, 10, 11, 20, 21, 22)."""
-    return a[k, 0, 0], a[k, 1, 0], a[k, 1, 1], a[k, 2, 0], a[k, 2, 1], a[k, 2, 2]
+def _lower(a, b):
+    """Lower triangle of the 3x3 block at offset ``b`` of a flat block array, as (00, 10, 11, 20, 21, 22)."""
+    return a[b], a[b + _U(3)], a[b + _U(4)], a[b + _U(6)], a[b + _U(7)], a[b + _U(8)]
 
 
 @njit(cache=True, inline="always")
@@ -214,20 +220,26 @@ def _tmul(m, v0, v1, v2):
 
 
 @njit(cache=True, inline="always")
-def _sub_mul(x, i, r, m, v0, v1, v2):
-    """x[i, r, :] -= M v for a block from _block."""
+def _sub_mul(x, b, m, v0, v1, v2):
+    """x[b:b+3] -= M v for a block from _block (x flat, ``b`` unsigned)."""
     a0, a1, a2 = _mul(m, v0, v1, v2)
-    x[i, r, 0] -= a0
-    x[i, r, 1] -= a1
-    x[i, r, 2] -= a2
+    x[b] -= a0
+    x[b + _U(1)] -= a1
+    x[b + _U(2)] -= a2
 
 
 @njit(cache=True, inline="always")
-def _put(w, i, o, v0, v1, v2):
-    """w[i, o:o+3] = v (one lane of a vector row)."""
-    w[i, o] = v0
-    w[i, o + 1] = v1
-    w[i, o + 2] = v2
+def _get(w, b):
+    """w[b:b+3] of a flat array (``b`` unsigned)."""
+    return w[b], w[b + _U(1)], w[b + _U(2)]
+
+
+@njit(cache=True, inline="always")
+def _put(w, b, v0, v1, v2):
+    """w[b:b+3] = v for a flat array (``b`` unsigned)."""
+    w[b] = v0
+    w[b + _U(1)] = v1
+    w[b + _U(2)] = v2
 
 
 @njit(cache=True, inline="always")
@@ -278,12 +290,13 @@ def _chol3_inv(d00, d10, d11, d20, d21, d22, out):
 
 
 @njit(cache=True, inline="always")
-def _keep(dinv, k, lval, q, tau2):
-    """|L_kk^{-1} L_kj|_F^2 >= tau^2 for block q of row k (dinv lower triangular)."""
-    g = _lower(dinv, k)
+def _keep(dv, k, lv, q, tau2):
+    """|L_kk^{-1} L_kj|_F^2 >= tau^2 for block q of row k (flat dinv ``dv``, lower triangular, and flat ``lv``)."""
+    g = _lower(dv, _U(9) * _U(k))
+    b = _U(9) * _U(q)
     s = 0.0
     for c in range(3):
-        v0, v1, v2 = _lmul(g, lval[q, 0, c], lval[q, 1, c], lval[q, 2, c])
+        v0, v1, v2 = _lmul(g, lv[b + _U(c)], lv[b + _U(3 + c)], lv[b + _U(6 + c)])
         s += v0 * v0 + v1 * v1 + v2 * v2
     return s >= tau2
 
@@ -310,7 +323,11 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
     """
     if incomplete:
         t0 = n
-    x = np.zeros((n, 3, 3))
+    lv = lval.reshape(-1)
+    dv = dinv.reshape(-1)
+    of = off.reshape(-1)
+    dg = diag.reshape(-1)
+    x = np.zeros(9 * n)
     nxt = colptr[:-1].copy()
     mark = -np.ones(n, np.int64)
     stack = np.empty(n, np.int64)
@@ -327,9 +344,10 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
         mark[k] = k
         for q in range(rowptr[k], rowptr[k + 1]):
             i = col[q]
-            for r in range(3):
-                for c in range(3):
-                    x[i, r, c] = off[q, r, c]
+            xb = _U(9) * _U(i)
+            ob = _U(9) * _U(q)
+            for t in range(9):
+                x[xb + _U(t)] = of[ob + _U(t)]
             ln = 0
             while mark[i] != k:
                 path[ln] = i
@@ -340,36 +358,38 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
                 ln -= 1
                 top -= 1
                 stack[top] = path[ln]
-        d00, d10, d11, d20, d21, d22 = _lower(diag, k)
+        d00, d10, d11, d20, d21, d22 = _lower(dg, _U(9) * _U(k))
         for t in range(top, n):
             j = stack[t]
             if j >= t0:
                 continue  # root columns: eliminated by dense_cholesky
             work += _VISIT_WORK
+            xb = _U(9) * _U(j)
             if incomplete:
                 mag = 0.0
-                for r in range(3):
-                    for c in range(3):
-                        mag += abs(x[j, r, c])
+                for c in range(9):
+                    mag += abs(x[xb + _U(c)])
                 pending[t] = mag > 0.0
                 if not pending[t]:
                     continue  # fill of the exact pattern that the dropped blocks never created
             # L_kj = X_j L_jj^{-T} (dinv_j lower triangular)
-            e = _lower(dinv, j)
-            l00, l01, l02 = _lmul(e, x[j, 0, 0], x[j, 0, 1], x[j, 0, 2])
-            l10, l11, l12 = _lmul(e, x[j, 1, 0], x[j, 1, 1], x[j, 1, 2])
-            l20, l21, l22 = _lmul(e, x[j, 2, 0], x[j, 2, 1], x[j, 2, 2])
-            for r in range(3):
-                for c in range(3):
-                    x[j, r, c] = 0.0
+            e = _lower(dv, xb)
+            g0, g1, g2 = _get(x, xb)
+            l00, l01, l02 = _lmul(e, g0, g1, g2)
+            g0, g1, g2 = _get(x, xb + _U(3))
+            l10, l11, l12 = _lmul(e, g0, g1, g2)
+            g0, g1, g2 = _get(x, xb + _U(6))
+            l20, l21, l22 = _lmul(e, g0, g1, g2)
+            for c in range(9):
+                x[xb + _U(c)] = 0.0
             # X_i -= L_kj L_ij^T for the rows i < k already in column j
             work += 1 + nxt[j] - colptr[j]
-            for q in range(np.uint64(colptr[j]), np.uint64(nxt[j])):
-                i = np.uint64(lrow[q])
-                m = _block(lval, q)
-                _sub_mul(x, i, 0, m, l00, l01, l02)
-                _sub_mul(x, i, 1, m, l10, l11, l12)
-                _sub_mul(x, i, 2, m, l20, l21, l22)
+            for q in range(_U(colptr[j]), _U(nxt[j])):
+                ib = _U(9) * _U(lrow[q])
+                m = _block(lv, _U(9) * q)
+                _sub_mul(x, ib, m, l00, l01, l02)
+                _sub_mul(x, ib + _U(3), m, l10, l11, l12)
+                _sub_mul(x, ib + _U(6), m, l20, l21, l22)
             d00 -= l00 * l00 + l01 * l01 + l02 * l02
             d10 -= l10 * l00 + l11 * l01 + l12 * l02
             d11 -= l10 * l10 + l11 * l11 + l12 * l12
@@ -378,15 +398,10 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
             d22 -= l20 * l20 + l21 * l21 + l22 * l22
             q = nxt[j]
             lrow[q] = k
-            lval[q, 0, 0] = l00
-            lval[q, 0, 1] = l01
-            lval[q, 0, 2] = l02
-            lval[q, 1, 0] = l10
-            lval[q, 1, 1] = l11
-            lval[q, 1, 2] = l12
-            lval[q, 2, 0] = l20
-            lval[q, 2, 1] = l21
-            lval[q, 2, 2] = l22
+            b = _U(9) * _U(q)
+            _put(lv, b, l00, l01, l02)
+            _put(lv, b + _U(3), l10, l11, l12)
+            _put(lv, b + _U(6), l20, l21, l22)
             if not incomplete:
                 nxt[j] += 1
         if k < t0:
@@ -397,8 +412,8 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
                 j = stack[t]
                 if j < t0 and not incomplete:
                     q = nxt[j] - 1
-                    keep[q] = _keep(dinv, k, lval, q, tau2)
-                elif j < t0 and pending[t] and _keep(dinv, k, lval, nxt[j], tau2):
+                    keep[q] = _keep(dv, k, lv, q, tau2)
+                elif j < t0 and pending[t] and _keep(dv, k, lv, nxt[j], tau2):
                     keep[nxt[j]] = True
                     nxt[j] += 1
         else:
@@ -406,10 +421,12 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
             a = 3 * (k - t0)
             for i in range(t0, k):
                 b = 3 * (i - t0)
+                xb = _U(9) * _U(i)
                 for r in range(3):
                     for c in range(3):
-                        dense[a + r, b + c] = x[i, r, c]
-                        x[i, r, c] = 0.0
+                        dense[a + r, b + c] = x[xb + _U(3 * r + c)]
+                for c in range(9):
+                    x[xb + _U(c)] = 0.0
             dense[a, a] = d00
             dense[a + 1, a] = d10
             dense[a + 1, a + 1] = d11
@@ -454,7 +471,7 @@ def factorize(n, t0, diag, off, rowptr, col, parent, colptr, lrow, lval, dinv, t
         for q in range(colptr[j], nxt[j] if j < t0 else colptr[j + 1]):
             k = lrow[q]
             # rows < t0 were tested when their row was finished; the root rows only now have L_kk^{-1}
-            if keep[q] if k < t0 else _keep(dinv, k, lval, q, tau2):
+            if keep[q] if k < t0 else _keep(dv, k, lv, q, tau2):
                 prow[m] = k
                 for r in range(3):
                     for c in range(3):
@@ -480,89 +497,131 @@ def factor_preconditioner(n, t0, diag, off, rowptr, col, parent, colptr, lrow, l
 @njit(cache=True, fastmath=_FAST)
 def precondition(n, colptr, lrow, lval, dinv, w, two):
     """w <- (L L^T)^{-1} w (permuted order), lane 0 and, if ``two``, lane 1."""
+    lv = lval.reshape(-1)
+    dv = dinv.reshape(-1)
+    wf = w.reshape(-1)
     z0 = z1 = z2 = u0 = u1 = u2 = 0.0
-    for j in range(np.uint64(n)):
-        e = _lower(dinv, j)
-        z0, z1, z2 = _lmul(e, w[j, 0], w[j, 1], w[j, 2])
-        _put(w, j, 0, z0, z1, z2)
+    for j in range(_U(n)):
+        e = _lower(dv, _U(9) * j)
+        o = _U(6) * j
+        g0, g1, g2 = _get(wf, o)
+        z0, z1, z2 = _lmul(e, g0, g1, g2)
+        _put(wf, o, z0, z1, z2)
         if two:
-            u0, u1, u2 = _lmul(e, w[j, 3], w[j, 4], w[j, 5])
-            _put(w, j, 3, u0, u1, u2)
-        for q in range(np.uint64(colptr[j]), np.uint64(colptr[j + 1])):
-            i = np.uint64(lrow[q])
-            m = _block(lval, q)
-            a0, a1, a2 = _mul(m, z0, z1, z2)
-            _put(w, i, 0, w[i, 0] - a0, w[i, 1] - a1, w[i, 2] - a2)
+            g0, g1, g2 = _get(wf, o + _U(3))
+            u0, u1, u2 = _lmul(e, g0, g1, g2)
+            _put(wf, o + _U(3), u0, u1, u2)
+        for q in range(_U(colptr[j]), _U(colptr[j + 1])):
+            i = _U(6) * _U(lrow[q])
+            m = _block(lv, _U(9) * q)
+            _sub_mul(wf, i, m, z0, z1, z2)
             if two:
-                a0, a1, a2 = _mul(m, u0, u1, u2)
-                _put(w, i, 3, w[i, 3] - a0, w[i, 4] - a1, w[i, 5] - a2)
-    for j in range(n - 1, -1, -1):
+                _sub_mul(wf, i + _U(3), m, u0, u1, u2)
+    for jj in range(n - 1, -1, -1):
+        j = _U(jj)
         s0 = s1 = s2 = 0.0
         u0 = u1 = u2 = 0.0
-        for q in range(np.uint64(colptr[j]), np.uint64(colptr[j + 1])):
-            i = np.uint64(lrow[q])
-            m = _block(lval, q)
-            a0, a1, a2 = _tmul(m, w[i, 0], w[i, 1], w[i, 2])
+        for q in range(_U(colptr[j]), _U(colptr[j + _U(1)])):
+            i = _U(6) * _U(lrow[q])
+            m = _block(lv, _U(9) * q)
+            g0, g1, g2 = _get(wf, i)
+            a0, a1, a2 = _tmul(m, g0, g1, g2)
             s0 += a0
             s1 += a1
             s2 += a2
             if two:
-                a0, a1, a2 = _tmul(m, w[i, 3], w[i, 4], w[i, 5])
+                g0, g1, g2 = _get(wf, i + _U(3))
+                a0, a1, a2 = _tmul(m, g0, g1, g2)
                 u0 += a0
                 u1 += a1
                 u2 += a2
-        e = _lower(dinv, j)
-        a0, a1, a2 = _ltmul(e, w[j, 0] - s0, w[j, 1] - s1, w[j, 2] - s2)
-        _put(w, j, 0, a0, a1, a2)
+        e = _lower(dv, _U(9) * j)
+        o = _U(6) * j
+        w0, w1, w2 = _get(wf, o)
+        a0, a1, a2 = _ltmul(e, w0 - s0, w1 - s1, w2 - s2)
+        _put(wf, o, a0, a1, a2)
         if two:
-            a0, a1, a2 = _ltmul(e, w[j, 3] - u0, w[j, 4] - u1, w[j, 5] - u2)
-            _put(w, j, 3, a0, a1, a2)
+            w0, w1, w2 = _get(wf, o + _U(3))
+            a0, a1, a2 = _ltmul(e, w0 - u0, w1 - u1, w2 - u2)
+            _put(wf, o + _U(3), a0, a1, a2)
 
 
 @njit(cache=True, fastmath=_FAST)
 def matvec(n, diag, off, rowptr, col, x, y, two):
     """y = R x in the permuted row form, lane 0 and, if ``two``, lane 1 (one pass over the blocks)."""
+    dg = diag.reshape(-1)
+    of = off.reshape(-1)
+    xf = x.reshape(-1)
+    yf = y.reshape(-1)
     a3 = a4 = a5 = 0.0
-    for k in range(np.uint64(n)):
-        d = _block(diag, k)
-        x0, x1, x2 = x[k, 0], x[k, 1], x[k, 2]
+    for k in range(_U(n)):
+        d = _block(dg, _U(9) * k)
+        o = _U(6) * k
+        x0, x1, x2 = _get(xf, o)
         a0, a1, a2 = _mul(d, x0, x1, x2)
         x3 = x4 = x5 = 0.0
         if two:
-            x3, x4, x5 = x[k, 3], x[k, 4], x[k, 5]
+            x3, x4, x5 = _get(xf, o + _U(3))
             a3, a4, a5 = _mul(d, x3, x4, x5)
-        for q in range(np.uint64(rowptr[k]), np.uint64(rowptr[k + 1])):
-            c = np.uint64(col[q])
-            m = _block(off, q)
-            b0, b1, b2 = _mul(m, x[c, 0], x[c, 1], x[c, 2])
+        for q in range(_U(rowptr[k]), _U(rowptr[k + _U(1)])):
+            c = _U(6) * _U(col[q])
+            m = _block(of, _U(9) * q)
+            g0, g1, g2 = _get(xf, c)
+            b0, b1, b2 = _mul(m, g0, g1, g2)
             a0 += b0
             a1 += b1
             a2 += b2
             b0, b1, b2 = _tmul(m, x0, x1, x2)
-            _put(y, c, 0, y[c, 0] + b0, y[c, 1] + b1, y[c, 2] + b2)
+            y0, y1, y2 = _get(yf, c)
+            _put(yf, c, y0 + b0, y1 + b1, y2 + b2)
             if two:
-                b0, b1, b2 = _mul(m, x[c, 3], x[c, 4], x[c, 5])
+                g0, g1, g2 = _get(xf, c + _U(3))
+                b0, b1, b2 = _mul(m, g0, g1, g2)
                 a3 += b0
                 a4 += b1
                 a5 += b2
                 b0, b1, b2 = _tmul(m, x3, x4, x5)
-                _put(y, c, 3, y[c, 3] + b0, y[c, 4] + b1, y[c, 5] + b2)
+                y0, y1, y2 = _get(yf, c + _U(3))
+                _put(yf, c + _U(3), y0 + b0, y1 + b1, y2 + b2)
         # rows above k only add to columns below them: y[k] is complete up to the rows still to come
-        _put(y, k, 0, a0, a1, a2)
+        _put(yf, o, a0, a1, a2)
         if two:
-            _put(y, k, 3, a3, a4, a5)
+            _put(yf, o + _U(3), a3, a4, a5)
 
 
 @njit(cache=True, inline="always")
 def _dot(a, b, n, o):
-    """Lane dot product sum_k sum_c a[k, o + c] b[k, o + c], three independent partial sums."""
+    """Lane dot product sum_k sum_c a[6 k + o + c] b[6 k + o + c] of flat (N, 6) vectors, three independent partial
+    sums (``o`` unsigned)."""
     s0 = 0.0
     s1 = 0.0
     s2 = 0.0
-    for k in range(n):
-        s0 += a[k, o] * b[k, o]
-        s1 += a[k, o + 1] * b[k, o + 1]
-        s2 += a[k, o + 2] * b[k, o + 2]
+    for k in range(_U(n)):
+        i = _U(6) * k + o
+        s0 += a[i] * b[i]
+        s1 += a[i + _U(1)] * b[i + _U(1)]
+        s2 += a[i + _U(2)] * b[i + _U(2)]
+    return s0 + s1 + s2
+
+
+@njit(cache=True, inline="always")
+def _step_lane(x, r, z, p, ap, alpha, n, o):
+    """x += alpha p, r -= alpha ap and z = r on one lane of flat (N, 6) vectors; returns ||r||^2 (the partial sums
+    of _dot, so bitwise its value)."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    for k in range(_U(n)):
+        i = _U(6) * k + o
+        for c in range(3):
+            ic = i + _U(c)
+            x[ic] += alpha * p[ic]
+            v = r[ic] - alpha * ap[ic]
+            r[ic] = v
+            z[ic] = v
+        s0 += r[i] * r[i]
+        s1 += r[i + _U(1)] * r[i + _U(1)]
+        s2 += r[i + _U(2)] * r[i + _U(2)]
     return s0 + s1 + s2
 
 
@@ -576,16 +635,23 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, thres
     """
     rz = np.zeros(2)
     done = np.ones(2, np.bool_)
+    bf = b.reshape(-1)
+    xf = x.reshape(-1)
+    rf = r.reshape(-1)
+    zf = z.reshape(-1)
+    pf = p.reshape(-1)
+    apf = ap.reshape(-1)
     matvec(n, diag, off, rowptr, col, x, ap, nlanes == 2)
     alldone = True
     for s in range(nlanes):
-        o = 3 * s
-        for k in range(n):
-            for c in range(o, o + 3):
-                r[k, c] = b[k, c] - ap[k, c]
-        res[s] = math.sqrt(_dot(r, r, n, o))
-        if _dot(b, b, n, o) == 0.0:
-            x[:, o:o + 3] = 0.0
+        o = _U(3 * s)
+        for k in range(_U(n)):
+            for c in range(3):
+                i = _U(6) * k + o + _U(c)
+                rf[i] = bf[i] - apf[i]
+        res[s] = math.sqrt(_dot(rf, rf, n, o))
+        if _dot(bf, bf, n, o) == 0.0:
+            x[:, 3 * s:3 * s + 3] = 0.0
             res[s] = 0.0
         elif res[s] > thresh[s]:
             done[s] = False
@@ -593,28 +659,25 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, thres
     if alldone:
         return 0
     two = not done[1]
-    z[:, :] = r
+    zf[:] = rf
     precondition(n, colptr, lrow, lval, dinv, z, two)
     for s in range(nlanes):
         if not done[s]:
-            o = 3 * s
-            rz[s] = _dot(r, z, n, o)
-            for k in range(n):
-                for c in range(o, o + 3):
-                    p[k, c] = z[k, c]
+            o = _U(3 * s)
+            rz[s] = _dot(rf, zf, n, o)
+            for k in range(_U(n)):
+                for c in range(3):
+                    i = _U(6) * k + o + _U(c)
+                    pf[i] = zf[i]
     for it in range(1, max_iter + 1):
         matvec(n, diag, off, rowptr, col, p, ap, two)
         alldone = True
         for s in range(nlanes):
             if done[s]:
                 continue
-            o = 3 * s
-            alpha = rz[s] / _dot(p, ap, n, o)
-            for k in range(n):
-                for c in range(o, o + 3):
-                    x[k, c] += alpha * p[k, c]
-                    r[k, c] -= alpha * ap[k, c]
-            res[s] = math.sqrt(_dot(r, r, n, o))
+            o = _U(3 * s)
+            alpha = rz[s] / _dot(pf, apf, n, o)
+            res[s] = math.sqrt(_step_lane(xf, rf, zf, pf, apf, alpha, n, o))
             if res[s] <= thresh[s]:
                 done[s] = True
             else:
@@ -622,18 +685,18 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, thres
         if alldone:
             return it
         two = not done[1]
-        z[:, :] = r
         precondition(n, colptr, lrow, lval, dinv, z, two)
         for s in range(nlanes):
             if done[s]:
                 continue
-            o = 3 * s
-            t = _dot(r, z, n, o)
+            o = _U(3 * s)
+            t = _dot(rf, zf, n, o)
             beta = t / rz[s]
             rz[s] = t
-            for k in range(n):
-                for c in range(o, o + 3):
-                    p[k, c] = z[k, c] + beta * p[k, c]
+            for k in range(_U(n)):
+                for c in range(3):
+                    i = _U(6) * k + o + _U(c)
+                    pf[i] = zf[i] + beta * pf[i]
     return -1
 
 
@@ -641,8 +704,9 @@ def pcg(n, diag, off, rowptr, col, colptr, lrow, lval, dinv, nlanes, b, x, thres
 def relative_thresholds(b, nlanes, tol, out):
     """out[s] = tol ||b_s|| for the lanes of b (N, 6): the residual bounds of a relative tolerance."""
     n = b.shape[0]
+    bf = b.reshape(-1)
     for s in range(nlanes):
-        out[s] = tol * math.sqrt(_dot(b, b, n, 3 * s))
+        out[s] = tol * math.sqrt(_dot(bf, bf, n, _U(3 * s)))
     return out
 
 

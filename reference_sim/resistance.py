@@ -11,6 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
+_U = np.uint64  # unsigned indices: no negative-index wraparound (solver.py)
+
 # static (radius-only) coefficient columns; the 12 and 22 entries that follow by symmetry are not stored
 N_STATIC = 21
 (S_XA11, S_YA11, S_YB11, S_YB21, S_YC11, S_YC12, S_YC22, S_XG11, S_XG21, S_YG11, S_YG21,
@@ -166,21 +168,21 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, o
     and R_ij = [[-A, YB21 (ny, -nx)^T], [-YB11 (ny, -nx), YC12]] (XA12 = -XA, YA12 = -YA, YB12 = -YB11).
     """
     n = radii.shape[0]
+    dg = diag.reshape(-1)  # flat views: 3D indexing would multiply by the run-time sides (solver.py)
+    of = off.reshape(-1)
     for k in range(n):
         a = radii[k]
-        kk = didx[k]
-        for r in range(3):
-            for c in range(3):
-                diag[kk, r, c] = 0.0
-        diag[kk, 0, 0] = sd_coeff * a
-        diag[kk, 1, 1] = sd_coeff * a
-        diag[kk, 2, 2] = sd_coeff * (4.0 / 3.0) * a * a * a
+        kk = _U(9) * _U(didx[k])
+        for c in range(9):
+            dg[kk + _U(c)] = 0.0
+        dg[kk] = sd_coeff * a
+        dg[kk + _U(4)] = sd_coeff * a
+        dg[kk + _U(8)] = sd_coeff * (4.0 / 3.0) * a * a * a
     for p in range(pi.shape[0]):
-        q = slot[p]
+        q = _U(9) * _U(slot[p])
         if mode[p] == MODE_NONE:
-            for r in range(3):
-                for c in range(3):
-                    off[q, r, c] = 0.0
+            for c in range(9):
+                of[q + _U(c)] = 0.0
             continue
         nx = nvec[p, 0]
         ny = nvec[p, 1]
@@ -191,26 +193,8 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, o
         a00 = xa * nx * nx + ya * ny * ny
         a01 = (xa - ya) * nx * ny
         a11 = xa * ny * ny + ya * nx * nx
-        i = didx[pi[p]]
-        j = didx[pj[p]]
-        diag[i, 0, 0] += a00
-        diag[i, 0, 1] += a01
-        diag[i, 1, 0] += a01
-        diag[i, 1, 1] += a11
-        diag[i, 0, 2] += yb11 * ny
-        diag[i, 1, 2] -= yb11 * nx
-        diag[i, 2, 0] += yb11 * ny
-        diag[i, 2, 1] -= yb11 * nx
-        diag[i, 2, 2] += pc[p, C_YC11]
-        diag[j, 0, 0] += a00
-        diag[j, 0, 1] += a01
-        diag[j, 1, 0] += a01
-        diag[j, 1, 1] += a11
-        diag[j, 0, 2] -= yb21 * ny
-        diag[j, 1, 2] += yb21 * nx
-        diag[j, 2, 0] -= yb21 * ny
-        diag[j, 2, 1] += yb21 * nx
-        diag[j, 2, 2] += pc[p, C_YC22]
+        _add_diagonal(dg, _U(9) * _U(didx[pi[p]]), a00, a01, a11, yb11 * ny, -yb11 * nx, pc[p, C_YC11])
+        _add_diagonal(dg, _U(9) * _U(didx[pj[p]]), a00, a01, a11, -yb21 * ny, yb21 * nx, pc[p, C_YC22])
         # R[i, j] or, in the upper triangle of the target order, its transpose
         b02 = yb21 * ny
         b12 = -yb21 * nx
@@ -219,15 +203,30 @@ def assemble(radii, sd_coeff, pi, pj, nvec, pc, mode, didx, slot, trans, diag, o
         if trans[p]:
             b02, b20 = b20, b02
             b12, b21 = b21, b12
-        off[q, 0, 0] = -a00
-        off[q, 0, 1] = -a01
-        off[q, 1, 0] = -a01
-        off[q, 1, 1] = -a11
-        off[q, 0, 2] = b02
-        off[q, 1, 2] = b12
-        off[q, 2, 0] = b20
-        off[q, 2, 1] = b21
-        off[q, 2, 2] = pc[p, C_YC12]
+        of[q] = -a00
+        of[q + _U(1)] = -a01
+        of[q + _U(2)] = b02
+        of[q + _U(3)] = -a01
+        of[q + _U(4)] = -a11
+        of[q + _U(5)] = b12
+        of[q + _U(6)] = b20
+        of[q + _U(7)] = b21
+        of[q + _U(8)] = pc[p, C_YC12]
+
+
+@njit(cache=True, inline="always")
+def _add_diagonal(dg, b, a00, a01, a11, u0, u1, c22):
+    """Add a pair's diagonal block [[a00, a01, u0], [a01, a11, u1], [u0, u1, c22]] at offset ``b`` of the flat
+    diagonal blocks."""
+    dg[b] += a00
+    dg[b + _U(1)] += a01
+    dg[b + _U(3)] += a01
+    dg[b + _U(4)] += a11
+    dg[b + _U(2)] += u0
+    dg[b + _U(5)] += u1
+    dg[b + _U(6)] += u0
+    dg[b + _U(7)] += u1
+    dg[b + _U(8)] += c22
 
 
 def natural_order(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

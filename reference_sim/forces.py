@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .neighbours import interaction_range, pair_vector
@@ -37,6 +38,8 @@ G_HYDRO, G_DASH, G_REP, G_CONT = 0, 1, 2, 3
 
 STATE_NONE, STATE_FRICTIONLESS, STATE_STATIC, STATE_SLIDING = 0, 1, 2, 3
 
+_U = np.uint64  # unsigned indices: no negative-index wraparound (solver.py)
+
 
 @njit(cache=True)
 def repulsion_magnitude(ai, aj, r, lam):
@@ -54,20 +57,22 @@ def loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, out):
     cont: contact springs (``fspring`` (M, 4): normal-spring force on i (x, y), tangential force on i (x, y)).
     """
     out[:, :] = 0.0
+    of = out.reshape(-1)  # flat, unsigned offsets (solver.py): group g of particle i at g 3N + 3 i
+    n3 = _U(out.shape[1])
+    rep, hydro, dash, cont = _U(G_REP) * n3, _U(G_HYDRO) * n3, _U(G_DASH) * n3, _U(G_CONT) * n3
     for p in range(pi.shape[0]):
         md = mode[p]
         if md == MODE_NONE:
             continue
         i = pi[p]
         j = pj[p]
+        i3 = _U(3) * _U(i)
+        j3 = _U(3) * _U(j)
         nx = nvec[p, 0]
         ny = nvec[p, 1]
         # repulsion on every interacting pair: F_i = -|F| n
         f = frep[p]
-        out[G_REP, 3 * i] -= f * nx
-        out[G_REP, 3 * i + 1] -= f * ny
-        out[G_REP, 3 * j] += f * nx
-        out[G_REP, 3 * j + 1] += f * ny
+        _force(of, rep + i3, rep + j3, -f * nx, -f * ny)
         if md == MODE_LUB:
             xg = pc[p, C_XG]
             yg = pc[p, C_YG]
@@ -75,12 +80,8 @@ def loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, out):
             fx = (xg - 2.0 * yg) * nxy * nx + yg * ny
             fy = (xg - 2.0 * yg) * nxy * ny + yg * nx
             t = nx * nx - ny * ny
-            out[G_HYDRO, 3 * i] += fx
-            out[G_HYDRO, 3 * i + 1] += fy
-            out[G_HYDRO, 3 * i + 2] += pc[p, C_YH1] * t
-            out[G_HYDRO, 3 * j] -= fx
-            out[G_HYDRO, 3 * j + 1] -= fy
-            out[G_HYDRO, 3 * j + 2] += pc[p, C_YH2] * t
+            _force(of, hydro + i3, hydro + j3, fx, fy)
+            _torques(of, hydro + i3, hydro + j3, pc[p, C_YH1] * t, pc[p, C_YH2] * t)
         else:
             # affine dashpot load at unit rate: u_i - u_j' = -(d_y) e_x, Omega_inf = -1/2
             dyy = rr[p] * ny
@@ -95,21 +96,27 @@ def loads(radii, pos, ly, pi, pj, nvec, rr, kimg, pc, mode, frep, fspring, out):
             fx -= yb * w * ny  # - (YB11 + YB21) n x Omega_inf, n x (w e_z) = w (n_y, -n_x)
             fy += yb * w * nx
             tq = nx * fy - ny * fx
-            out[G_DASH, 3 * i] += fx
-            out[G_DASH, 3 * i + 1] += fy
-            out[G_DASH, 3 * i + 2] += radii[i] * tq
-            out[G_DASH, 3 * j] -= fx
-            out[G_DASH, 3 * j + 1] -= fy
-            out[G_DASH, 3 * j + 2] += radii[j] * tq
-            fnx = fspring[p, 0] + fspring[p, 2]
-            fny = fspring[p, 1] + fspring[p, 3]
+            _force(of, dash + i3, dash + j3, fx, fy)
+            _torques(of, dash + i3, dash + j3, radii[i] * tq, radii[j] * tq)
             tt = nx * fspring[p, 3] - ny * fspring[p, 2]
-            out[G_CONT, 3 * i] += fnx
-            out[G_CONT, 3 * i + 1] += fny
-            out[G_CONT, 3 * i + 2] += radii[i] * tt
-            out[G_CONT, 3 * j] -= fnx
-            out[G_CONT, 3 * j + 1] -= fny
-            out[G_CONT, 3 * j + 2] += radii[j] * tt
+            _force(of, cont + i3, cont + j3, fspring[p, 0] + fspring[p, 2], fspring[p, 1] + fspring[p, 3])
+            _torques(of, cont + i3, cont + j3, radii[i] * tt, radii[j] * tt)
+
+
+@njit(cache=True, inline="always")
+def _force(of, bi, bj, fx, fy):
+    """A pair force: (fx, fy) onto particle i's load at flat offset ``bi``, its opposite onto j's at ``bj``."""
+    of[bi] += fx
+    of[bi + _U(1)] += fy
+    of[bj] -= fx
+    of[bj + _U(1)] -= fy
+
+
+@njit(cache=True, inline="always")
+def _torques(of, bi, bj, ti, tj):
+    """A pair's torques ti on i and tj on j (flat offsets of their loads as in _force)."""
+    of[bi + _U(2)] += ti
+    of[bj + _U(2)] += tj
 
 
 @njit(cache=True)

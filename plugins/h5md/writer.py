@@ -47,6 +47,18 @@ def _compression() -> dict[str, Any]:
     return {"compression": "gzip", "compression_opts": 1, "shuffle": True}
 
 
+def _block_rows(rows: list[tuple[int, np.ndarray]], n0: int, count: int, width: list[int], data: Any) -> np.ndarray:
+    """The (count, *width) rows of a buffered block of ``data`` from frame n0 on: the buffered ``rows`` (frame,
+    value) in place, ``data``'s fill value where a frame lacks the element or a value is narrower. The common
+    case, every frame with a full-width value, is one stack instead of a Python loop over the rows."""
+    if len(rows) == count and all(value.shape == tuple(width) for _, value in rows):
+        return np.stack([value for _, value in rows]).astype(data.dtype, copy=False)
+    block = np.full((count, *width), data.fillvalue, dtype=data.dtype)
+    for row, value in rows:
+        block[(row - n0,) + tuple(slice(0, s) for s in value.shape)] = value
+    return block
+
+
 # Frames are buffered and each element is resized and written once per block: h5py costs tens of
 # microseconds a call, and a frame touches about 30 elements with 6 calls each (about 0.1 s a frame).
 BLOCK_FRAMES = 256
@@ -176,10 +188,7 @@ class H5MDWriter:
                 width = [max([a] + [v.shape[d] for _, v in rows]) for d, a in enumerate(data.shape[1:])]
                 data.resize((n0 + count, *width))
                 if rows:
-                    block = np.full((count, *width), data.fillvalue, dtype=data.dtype)
-                    for row, value in rows:
-                        block[(row - n0,) + tuple(slice(0, s) for s in value.shape)] = value
-                    data[n0:] = block
+                    data[n0:] = _block_rows(rows, n0, count, width, data)
                 for key, values in (("step", steps), ("time", times)):
                     group[key].resize((n0 + count,))
                     group[key][n0:] = values

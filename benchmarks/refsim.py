@@ -48,7 +48,7 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 3.1e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 6.3e-5, tol 1e-10 (convergence check)", {"integrator": "euler", "disp_max": 1e-3 / 16,
                                                                  "solver_tol": 1e-10}),
-    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 1e-3, one solve at the predicted rate; 2D: no "
+    ("**defaults** (implicit_springs, theta 0.75, disp_max 1e-3, tol 3e-3, one solve at the predicted rate; 2D: no "
      "sliding speed in the dt rule, re-sticking)", {}),
     ("implicit_springs, F_I and F_P solved apart, each to tol (`rate_solve=split`, the solve before 2026-12-18)",
      {"rate_solve": "split"}),
@@ -63,12 +63,14 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
      {"spring_theta": 1.0, "solver_tol": 1e-6}),
     ("implicit_springs, theta 0.5 (trapezoidal springs)", {"spring_theta": 0.5}),
     ("implicit_springs, tol 1e-6", {"solver_tol": 1e-6}),
+    ("implicit_springs, tol 1e-3 (the default before 2026-12-18)", {"solver_tol": 1e-3}),
     ("implicit_springs, tol 1e-2", {"solver_tol": 1e-2}),
     ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6", {"integrator": "euler"}),
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, disp_max 2.5e-4", {"integrator": "euler", "disp_max": 2.5e-4}),
 ]
-OTHER_SIGMA_ROWS = (0, 2, 3, 4, 5, 7, 8, 10, 14)  # sigma = 1 and 30: reference, defaults, options, larger steps, Euler
+OTHER_SIGMA_ROWS = (0, 2, 3, 4, 5, 7, 8, 10, 13, 15)  # sigma = 1 and 30: reference, defaults, options, larger steps,
+# the previous tolerance, Euler
 
 
 def _superlu_ms(sim) -> float:
@@ -442,7 +444,7 @@ def main() -> None:
     lines = ["## reference_sim (numba LF-DEM, 2D)", "",
              f"Measured with `python benchmarks/refsim.py{flags}` on: {header}, {time.strftime('%Y-%m-%d')}.", "",
              "Stress control, phi = 0.76 (random configuration, seed 1), `lfdem` preset (lambda_D = 0.05, kn = 1e4, "
-             "disp_max = 1e-3; PCG tol 1e-3 under implicit springs, 1e-6 under Euler), one core. CPU seconds per "
+             "disp_max = 1e-3; PCG tol 3e-3 under implicit springs, 1e-6 under Euler), one core. CPU seconds per "
              "strain of the step loop after a warm-up "
              "strain (no outputs; the whole `cfntool simulate` process, outputs included, is timed against LF-DEM "
              "in [the side-by-side table](#lf-dem-side-by-side)); SuperLU = scipy factorisation + solve of the "

@@ -13,6 +13,9 @@ _PRECONDITIONERS = ("incomplete", "thinned")
 _RATE_SOLVES = ("predicted", "split")
 
 
+IMPLICIT_TOL = 3e-3  # Params.pcg_tol under implicit springs (1e-3 up to checkpoint version 6)
+
+
 @dataclass(frozen=True)
 class Params:
     """All model and numerical parameters.
@@ -113,12 +116,14 @@ class Params:
 
     @property
     def pcg_tol(self) -> float:
-        """The PCG tolerance in force: ``solver_tol``, else 1e-3 under implicit springs (as accurate as 1e-6 in
-        the speed-against-error table, 35 % less CPU) and 1e-6 under Euler, whose period-2 oscillation of the
-        contact springs amplifies solve errors (at 1e-3 the shear rate of oracle row e/s1 moves by 6 %)."""
+        """The PCG tolerance in force: ``solver_tol``, else 3e-3 under implicit springs and 1e-6 under Euler,
+        whose period-2 oscillation of the contact springs amplifies solve errors (at 1e-3 the shear rate of oracle
+        row e/s1 moves by 6 %). Under implicit springs the error comes from the time step: over 24 windows at
+        sigma = 1, 10 and 30, 3e-3 moves the viscosity and z from 1e-3's by 0.01 % or less (paired means), with
+        16 % fewer PCG iterations; 5e-3 starts to move it, 1e-2 moves z at sigma = 1 (docs/reference_sim.md)."""
         if self.solver_tol is not None:
             return self.solver_tol
-        return 1e-3 if self.integrator == "implicit_springs" else 1e-6
+        return IMPLICIT_TOL if self.integrator == "implicit_springs" else 1e-6
 
     @property
     def precond_drop_in_force(self) -> float:

@@ -31,7 +31,8 @@ from .solver import BlockCholesky
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
 # 6: one format for both dimensions (box, dimension; 3D's solver counters in iv). Still read: 2D's 5 (the same
 # arrays, the box as lx, ly) and 3D's 1 (Simulation3D._upgrade)
-_CHECKPOINT_VERSION = 6
+_CHECKPOINT_VERSION = 7  # 7: an unset solver_tol under implicit springs is IMPLICIT_TOL, not 1e-3
+_LAYOUT_VERSION = 6  # the first version with today's arrays and meta (older ones go through _upgrade)
 _EVALUATE_DROP = 0.1  # evaluate()'s incomplete preconditioner (SimulationBase._EVALUATE_INCOMPLETE)
 _REORDER_FILL = 1.1  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
 
@@ -567,7 +568,7 @@ class SimulationBase:
                 os.unlink(tmp)
             raise
 
-    _READS: ClassVar[tuple[int, ...]] = (_CHECKPOINT_VERSION,)  # the checkpoint versions load_checkpoint reads
+    _READS: ClassVar[tuple[int, ...]] = (_LAYOUT_VERSION, _CHECKPOINT_VERSION)  # the versions load_checkpoint reads
 
     @classmethod
     def _upgrade(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
@@ -585,7 +586,7 @@ class SimulationBase:
                                  f"dimension {meta.get('dimension', 2)})")
             arrays = {k: f[k].copy() for k in cls._ARRAYS}
             chol = {k[5:]: f[k] for k in f.files if k.startswith("chol_")}
-            if version != _CHECKPOINT_VERSION:
+            if version < _LAYOUT_VERSION:
                 cls._upgrade(arrays, meta)
             arrays["sv"] = np.concatenate([arrays["sv"], np.zeros(itg.N_SV - arrays["sv"].size)])  # grows at its end
             sim = cls.__new__(cls)
@@ -594,6 +595,8 @@ class SimulationBase:
             # qp solved apart)
             sim.params = Params(**{"spring_theta": 1.0, "preconditioner": "thinned", "restick": False,
                                    "dt_sliding": "current", "rate_solve": "split", **meta["params"]})
+            if version < 7 and sim.params.solver_tol is None and sim.params.integrator == "implicit_springs":
+                sim.params = sim.params.replace(solver_tol=1e-3)  # the tolerance it ran at
             for k, v in arrays.items():
                 setattr(sim, k, v)
             sim.chol = BlockCholesky.from_state(cls.DOF // 3 * int(sim.radii.shape[0]), chol)

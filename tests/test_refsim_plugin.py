@@ -53,7 +53,7 @@ def test_run_writes_frames_with_observables_and_contacts(tmp_path):
     assert traj.metadata["units"]["stress"].startswith("eta0 gdot0") and traj.metadata["mu"] == 1.0
     # the parameters in force, the defaults that depend on the dimension and scheme resolved
     used = traj.metadata["params"]
-    assert (used["dt_sliding"], used["restick"], used["solver_tol"], used["precond_drop"]) == ("none", True, 1e-3, 0.1)
+    assert (used["dt_sliding"], used["restick"], used["solver_tol"], used["precond_drop"]) == ("none", True, 3e-3, 0.1)
     assert used["integrator"] == "implicit_springs" and used["repulsive_length"] == 0.02  # the paper preset
     assert last.contacts is not None and last.contacts.has_forces
     assert not checkpoint_path(out).exists()

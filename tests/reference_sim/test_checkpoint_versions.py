@@ -69,3 +69,26 @@ def test_checkpoint_from_before_spring_theta_resumes_at_theta_1(tmp_path):
     np.savez(path, **data)
     assert Params().spring_theta != 1.0
     assert Simulation.load_checkpoint(path).params.spring_theta == 1.0
+
+
+@pytest.mark.parametrize("version,integrator,tol", [(6, "implicit_springs", 1e-3), (7, "implicit_springs", 3e-3),
+                                                     (6, "euler", 1e-6)])
+def test_checkpoint_resumes_at_the_pcg_tolerance_it_ran_at(version, integrator, tol, tmp_path):
+    """An unset solver_tol under implicit springs meant 1e-3 up to version 6 and 3e-3 since: a version-6
+    checkpoint resumes at 1e-3, not at the later default; Euler's 1e-6 never changed."""
+    import json
+
+    from reference_sim import Params, Simulation, random_configuration
+
+    sim = Simulation(random_configuration(30, 0.8, seed=5), Params.preset("lfdem", control="stress", target=10.0,
+                                                                             integrator=integrator))
+    sim.advance_to(0.002)
+    path = tmp_path / "now.npz"
+    sim.save_checkpoint(path)
+    with np.load(path, allow_pickle=False) as f:
+        data = {k: f[k] for k in f.files}
+    meta = json.loads(str(data["meta"]))
+    assert meta["version"] == 7 and meta["params"]["solver_tol"] is None
+    data["meta"] = np.array(json.dumps({**meta, "version": version}))
+    np.savez(path, **data)
+    assert Simulation.load_checkpoint(path).params.pcg_tol == tol

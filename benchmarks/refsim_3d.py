@@ -31,8 +31,8 @@ EULER = [  # (label, overrides); the first is the reference
     ("euler, the thinned exact factor (the preconditioner before the incomplete one)",
      {"integrator": "euler", "preconditioner": "thinned"}),
 ]
-IMPLICIT = [  # the defaults (also of --dim 3): implicit springs, stiff across the slip, re-sticking, PCG tol 3e-3
-    ("**defaults** (implicit_springs, disp_max 1e-3, tol 3e-3, one solve at the predicted rate)",
+IMPLICIT = [  # the defaults (also of --dim 3): implicit springs, stiff across the slip, re-sticking, PCG tol 1e-3
+    ("**defaults** (implicit_springs, disp_max 1e-3, tol 1e-3, one solve at the predicted rate)",
      {"integrator": "implicit_springs"}),
     ("implicit_springs, F_I and F_P solved apart (`rate_solve=split`)",
      {"integrator": "implicit_springs", "rate_solve": "split"}),
@@ -41,8 +41,6 @@ IMPLICIT = [  # the defaults (also of --dim 3): implicit springs, stiff across t
     ("implicit_springs, disp_max 1.5e-3", {"integrator": "implicit_springs", "disp_max": 1.5e-3}),
     ("implicit_springs, disp_max 2e-3", {"integrator": "implicit_springs", "disp_max": 2e-3}),
     ("implicit_springs, tol 1e-6", {"integrator": "implicit_springs", "solver_tol": 1e-6}),
-    ("implicit_springs, tol 1e-3 (the default before 2026-12-18)", {"integrator": "implicit_springs",
-                                                                     "solver_tol": 1e-3}),
     ("implicit_springs, tol 1e-2", {"integrator": "implicit_springs", "solver_tol": 1e-2}),
     ("implicit_springs, theta 1 (backward Euler springs)", {"integrator": "implicit_springs", "spring_theta": 1.0}),
     ("implicit_springs, the thinned exact factor", {"integrator": "implicit_springs", "preconditioner": "thinned"}),

@@ -13,7 +13,7 @@ _PRECONDITIONERS = ("incomplete", "thinned")
 _RATE_SOLVES = ("predicted", "split")
 
 
-IMPLICIT_TOL = 3e-3  # Params.pcg_tol under implicit springs (1e-3 up to checkpoint version 6)
+IMPLICIT_TOL = {2: 3e-3, 3: 1e-3}  # Params.pcg_tol_for under implicit springs (2D: 1e-3 up to checkpoint version 6)
 
 
 @dataclass(frozen=True)
@@ -114,16 +114,17 @@ class Params:
         """Dynamic friction coefficient."""
         return self.mu if self.mu_dynamic is None else self.mu_dynamic
 
-    @property
-    def pcg_tol(self) -> float:
-        """The PCG tolerance in force: ``solver_tol``, else 3e-3 under implicit springs and 1e-6 under Euler,
-        whose period-2 oscillation of the contact springs amplifies solve errors (at 1e-3 the shear rate of oracle
-        row e/s1 moves by 6 %). Under implicit springs the error comes from the time step: over 24 windows at
-        sigma = 1, 10 and 30, 3e-3 moves the viscosity and z from 1e-3's by 0.01 % or less (paired means), with
-        16 % fewer PCG iterations; 5e-3 starts to move it, 1e-2 moves z at sigma = 1 (docs/reference_sim.md)."""
+    def pcg_tol_for(self, dim: int) -> float:
+        """The PCG tolerance in force in ``dim`` dimensions: ``solver_tol``, else under implicit springs 3e-3 in 2D
+        and 1e-3 in 3D, and 1e-6 under Euler, whose period-2 oscillation of the contact springs amplifies solve
+        errors (at 1e-3 the shear rate of oracle row e/s1 moves by 6 %). Under implicit springs the error comes
+        from the time step: in 2D, over 24 windows at sigma = 1, 10 and 30, 3e-3 moves the viscosity and z from
+        1e-3's by 0.01 % or less (paired means), with 16 % fewer PCG iterations; 5e-3 starts to move it, 1e-2
+        moves z at sigma = 1 (docs/reference_sim.md). In 3D 3e-3 doubled the deviation of a test window from
+        converged Euler (1.7 to 3.1 %), so 3D keeps 1e-3."""
         if self.solver_tol is not None:
             return self.solver_tol
-        return IMPLICIT_TOL if self.integrator == "implicit_springs" else 1e-6
+        return IMPLICIT_TOL[dim] if self.integrator == "implicit_springs" else 1e-6
 
     @property
     def precond_drop_in_force(self) -> float:
@@ -134,7 +135,8 @@ class Params:
         with the exact factor; docs/reference_sim.md, Preconditioner)."""
         if self.precond_drop is not None:
             return self.precond_drop
-        return 0.1 if self.preconditioner == "incomplete" and self.pcg_tol >= 1e-3 else 3e-3
+        loose = self.solver_tol >= 1e-3 if self.solver_tol is not None else self.integrator == "implicit_springs"
+        return 0.1 if self.preconditioner == "incomplete" and loose else 3e-3
 
     @property
     def rate_solve_in_force(self) -> str:

@@ -31,7 +31,7 @@ from .solver import BlockCholesky
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
 # 6: one format for both dimensions (box, dimension; 3D's solver counters in iv). Still read: 2D's 5 (the same
 # arrays, the box as lx, ly) and 3D's 1 (Simulation3D._upgrade)
-_CHECKPOINT_VERSION = 7  # 7: an unset solver_tol under implicit springs is IMPLICIT_TOL, not 1e-3
+_CHECKPOINT_VERSION = 7  # 7: an unset solver_tol under 2D implicit springs is IMPLICIT_TOL[2], not 1e-3
 _LAYOUT_VERSION = 6  # the first version with today's arrays and meta (older ones go through _upgrade)
 _EVALUATE_DROP = 0.1  # evaluate()'s incomplete preconditioner (SimulationBase._EVALUATE_INCOMPLETE)
 _REORDER_FILL = 1.1  # recompute the fill-reducing order when L grows beyond this factor of its fresh size
@@ -279,7 +279,7 @@ class SimulationBase:
         prm[itg.P_GAP], prm[itg.P_DELTA], prm[itg.P_LAM] = p.lub_max_gap, p.lub_reduce_parameter, p.repulsive_length
         prm[itg.P_KN], prm[itg.P_KT], prm[itg.P_MUS], prm[itg.P_MUD] = self.kn, self.kt, p.mu, p.mu_d
         prm[itg.P_TC], prm[itg.P_SD], prm[itg.P_DISP] = p.contact_relaxation_time, p.sd_coeff, p.disp_max
-        prm[itg.P_TARGET], prm[itg.P_TOL], prm[itg.P_SKIN] = p.target, p.pcg_tol, p.skin
+        prm[itg.P_TARGET], prm[itg.P_TOL], prm[itg.P_SKIN] = p.target, p.pcg_tol_for(self.DIM), p.skin
         prm[itg.P_RLIST], prm[itg.P_MAXOV] = self._rlist, p.max_overlap
         prm[itg.P_JAM] = -math.inf if p.jam_rate is None else p.jam_rate
         prm[itg.P_STALL], prm[itg.P_MEASURE] = p.stall_strain_per_step, math.prod(self.box)
@@ -336,8 +336,8 @@ class SimulationBase:
         messages = {itg.ST_NONFINITE: ("non-finite velocity, shear rate or time step", "velocity"),
                     itg.ST_OVERLAP: (f"overlap {self.sv[itg.V_OVERLAP]:.4g} a exceeds max_overlap {p.max_overlap}",
                                      "overlap"),
-                    itg.ST_SOLVER: (f"PCG did not reach tolerance {p.pcg_tol:g} in {p.solver_max_iter} iterations "
-                                    "even after refactorising", "solver"),
+                    itg.ST_SOLVER: (f"PCG did not reach tolerance {p.pcg_tol_for(self.DIM):g} in {p.solver_max_iter} "
+                                    "iterations even after refactorising", "solver"),
                     itg.ST_NOTSPD: ("resistance matrix not positive definite", "factorisation")}
         msg, reason = messages.get(status, (f"unknown status {status}", "internal"))
         raise SimulationError(msg, self.strain, self.step, reason)
@@ -404,7 +404,7 @@ class SimulationBase:
         for ga, gb in ((G_HYDRO, G_DASH), (G_REP, G_CONT)):  # two lanes per solve, permuted node order
             b = np.concatenate([fl[ga].reshape(nodes, 3)[c.perm], fl[gb].reshape(nodes, 3)[c.perm]], axis=1)
             x = np.zeros((nodes, 6))
-            k = c.solve(b, x, 2, min(1e-12, p.pcg_tol), 200)
+            k = c.solve(b, x, 2, min(1e-12, p.pcg_tol_for(self.DIM)), 200)
             if k < 0:
                 raise SimulationError("PCG failed on a fresh factorisation", self.strain, self.step, "solver")
             its = max(its, k)
@@ -595,7 +595,8 @@ class SimulationBase:
             # qp solved apart)
             sim.params = Params(**{"spring_theta": 1.0, "preconditioner": "thinned", "restick": False,
                                    "dt_sliding": "current", "rate_solve": "split", **meta["params"]})
-            if version < 7 and sim.params.solver_tol is None and sim.params.integrator == "implicit_springs":
+            if version < 7 and cls.DIM == 2 and sim.params.solver_tol is None and \
+                    sim.params.integrator == "implicit_springs":
                 sim.params = sim.params.replace(solver_tol=1e-3)  # the tolerance it ran at
             for k, v in arrays.items():
                 setattr(sim, k, v)
@@ -614,7 +615,8 @@ class SimulationBase:
         versions make of an unset field."""
         p = self.params
         return {**dataclasses.asdict(p), "dt_sliding": p.dt_sliding_for(self.DIM), "restick": p.restick_for(self.DIM),
-                "solver_tol": p.pcg_tol, "precond_drop": p.precond_drop_in_force, "rate_solve": p.rate_solve_in_force}
+                "solver_tol": p.pcg_tol_for(self.DIM), "precond_drop": p.precond_drop_in_force,
+                "rate_solve": p.rate_solve_in_force}
 
     def configuration(self) -> Any:
         """The current configuration."""

@@ -74,7 +74,7 @@ def test_checkpoint_from_before_spring_theta_resumes_at_theta_1(tmp_path):
 @pytest.mark.parametrize("version,integrator,tol", [(6, "implicit_springs", 1e-3), (7, "implicit_springs", 3e-3),
                                                      (6, "euler", 1e-6)])
 def test_checkpoint_resumes_at_the_pcg_tolerance_it_ran_at(version, integrator, tol, tmp_path):
-    """An unset solver_tol under implicit springs meant 1e-3 up to version 6 and 3e-3 since: a version-6
+    """An unset solver_tol under 2D implicit springs meant 1e-3 up to version 6 and 3e-3 since: a version-6
     checkpoint resumes at 1e-3, not at the later default; Euler's 1e-6 never changed."""
     import json
 
@@ -91,4 +91,4 @@ def test_checkpoint_resumes_at_the_pcg_tolerance_it_ran_at(version, integrator, 
     assert meta["version"] == 7 and meta["params"]["solver_tol"] is None
     data["meta"] = np.array(json.dumps({**meta, "version": version}))
     np.savez(path, **data)
-    assert Simulation.load_checkpoint(path).params.pcg_tol == tol
+    assert Simulation.load_checkpoint(path).params.pcg_tol_for(2) == tol

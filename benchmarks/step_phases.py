@@ -163,7 +163,8 @@ def main() -> None:
     from lfdem_side_by_side import machine  # this directory is the script's
 
     text = "\n".join(["## reference_sim: where a time step goes", "",
-                      f"Measured with `python benchmarks/step_phases.py --sigma {sigmas} --window {args.window:g}` on: "
+                      f"Measured with `python benchmarks/step_phases.py --sigma {sigmas} --window {args.window:g}"
+                      + (f" --out {args.out}" if args.out else "") + "` on: "
                       f"{machine()}, Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.", "",
                       *table(rows)]) + "\n"
     print(text)

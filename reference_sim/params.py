@@ -135,7 +135,7 @@ class Params:
         with the exact factor; docs/reference_sim.md, Preconditioner)."""
         if self.precond_drop is not None:
             return self.precond_drop
-        loose = self.solver_tol >= 1e-3 if self.solver_tol is not None else self.integrator == "implicit_springs"
+        loose = min(self.pcg_tol_for(dim) for dim in IMPLICIT_TOL) >= 1e-3  # in either dimension
         return 0.1 if self.preconditioner == "incomplete" and loose else 3e-3
 
     @property

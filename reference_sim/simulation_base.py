@@ -29,8 +29,9 @@ from .resistance import MODE_CONTACT, N_STEP, N_WORK, static_table
 from .solver import BlockCholesky
 
 GROUPS = ("hydro", "dashpot", "repulsion", "contact")
-# 6: one format for both dimensions (box, dimension; 3D's solver counters in iv). Still read: 2D's 5 (the same
-# arrays, the box as lx, ly) and 3D's 1 (Simulation3D._upgrade)
+# 6: one format for both dimensions (box, dimension; 3D's solver counters in iv). 7: the same layout, a new default
+# tolerance (load_checkpoint pins 6's). Still read: 6, 2D's 5 (the same arrays, the box as lx, ly) and 3D's 1
+# (Simulation3D._upgrade)
 _CHECKPOINT_VERSION = 7  # 7: an unset solver_tol under 2D implicit springs is IMPLICIT_TOL[2], not 1e-3
 _LAYOUT_VERSION = 6  # the first version with today's arrays and meta (older ones go through _upgrade)
 _EVALUATE_DROP = 0.1  # evaluate()'s incomplete preconditioner (SimulationBase._EVALUATE_INCOMPLETE)
@@ -597,7 +598,7 @@ class SimulationBase:
                                    "dt_sliding": "current", "rate_solve": "split", **meta["params"]})
             if version < 7 and cls.DIM == 2 and sim.params.solver_tol is None and \
                     sim.params.integrator == "implicit_springs":
-                sim.params = sim.params.replace(solver_tol=1e-3)  # the tolerance it ran at
+                sim.params = sim.params.replace(solver_tol=1e-3)  # the tolerance it ran at (version 7 changed it)
             for k, v in arrays.items():
                 setattr(sim, k, v)
             sim.chol = BlockCholesky.from_state(cls.DOF // 3 * int(sim.radii.shape[0]), chol)

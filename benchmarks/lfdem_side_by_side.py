@@ -63,6 +63,7 @@ CONFIG = ROOT / "tests" / "fixtures" / "validation" / "D2N500VF0.76Bidi1.4_0.5Sq
 STORE = Path(__file__).with_suffix(".json")
 STORE_3D = STORE.with_name(STORE.stem + "_3d.json")
 RANDOM = {2: (500, 0.76), 3: (500, 0.55)}  # dim -> (N, phi) of a random configuration, unless --n / --phi
+BEFORE_OUTPUT_LOG = "before_output.log"  # an instrumented LF-DEM's stderr (before_output_sliding)
 ONE_THREAD = {"OMP_THREAD_LIMIT": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 
 
@@ -124,8 +125,9 @@ def summarise(table: dict[str, np.ndarray], start: float) -> dict[str, object]:
     keep = table["strain"] >= start - 1e-9
     out: dict[str, object] = {"frames": int(keep.sum()), "window": [float(table["strain"][keep].min()),
                                                                      float(table["strain"][keep].max())]}
-    for k in ("viscosity", "shear_rate", "z", "sliding"):
-        out[k] = batch_stats(table[k][keep])
+    for k in ("viscosity", "shear_rate", "z", "sliding", "sliding_before_output"):
+        if k in table:
+            out[k] = batch_stats(table[k][keep])
     return out
 
 
@@ -136,15 +138,40 @@ def combine(parts: list[dict[str, object]]) -> dict[str, object]:
     w /= w.sum()
     out: dict[str, object] = {"frames": int(sum(p["frames"] for p in parts)), "trajectories": len(parts),
                               "strain_units": float(sum(p["window"][1] - p["window"][0] for p in parts))}
-    for k in ("viscosity", "shear_rate", "z", "sliding"):
+    for k in ("viscosity", "shear_rate", "z", "sliding", "sliding_before_output"):
+        if not all(k in p for p in parts):
+            continue
         means, ses = np.array([p[k] for p in parts], float).T
         out[k] = (float(w @ means), float(math.sqrt(w ** 2 @ ses ** 2)))
     return out
 
 
+def before_output_sliding(work: Path, strains: np.ndarray) -> np.ndarray | None:
+    """The sliding fraction of the state before each output frame at ``strains``, from the BEFORE_OUTPUT lines
+    ('BEFORE_OUTPUT strain contacts sliding') an instrumented LF-DEM wrote to ``work``/before_output.log
+    (docs/validation.md, Faithfulness); None where there is no such log."""
+    log = work / BEFORE_OUTPUT_LOG
+    if not log.exists():
+        return None
+    fractions: dict[float, float] = {}
+    for number, line in enumerate(log.read_text().splitlines(), 1):
+        if not line.startswith("BEFORE_OUTPUT"):
+            continue
+        fields = line.split()
+        if len(fields) != 4:
+            raise SystemExit(f"{log}:{number}: expected 'BEFORE_OUTPUT strain contacts sliding', got {line!r}")
+        contacts, sliding = int(fields[2]), int(fields[3])
+        fractions[round(float(fields[1]), 6)] = sliding / contacts if contacts else math.nan
+    missing = [s for s in strains if round(float(s), 6) not in fractions]
+    if missing:
+        raise SystemExit(f"{log}: no BEFORE_OUTPUT line at strain {missing[0]:g} ({len(missing)} frames without one)")
+    return np.array([fractions[round(float(s), 6)] for s in strains])
+
+
 def lfdem_output_table(work: Path) -> dict[str, np.ndarray]:
     """frame_table of the LF-DEM output in ``work`` (par_ with int_ and data_), up to its last complete frame: a run
-    stopped early (killed) leaves a cut last frame, which is reported on stderr and left out."""
+    stopped early (killed) leaves a cut last frame, which is reported on stderr and left out. With an instrumented
+    LF-DEM's before_output.log, also the sliding fraction before each output (``sliding_before_output``)."""
     import cfntool
 
     def complete(traj):
@@ -159,8 +186,12 @@ def lfdem_output_table(work: Path) -> dict[str, np.ndarray]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the reader's caution about LF-DEM's printed sliding states
         traj = cfntool.open(str(next(work.glob("par_*.dat"))))
-        return frame_table(complete(traj), lambda f: (int(np.sum(f.contacts.state >= 2)),
-                                                      int(np.sum(f.contacts.state == 3))))
+        table = frame_table(complete(traj), lambda f: (int(np.sum(f.contacts.state >= 2)),
+                                                       int(np.sum(f.contacts.state == 3))))
+    before = before_output_sliding(work, table["strain"])
+    if before is not None:
+        table["sliding_before_output"] = before
+    return table
 
 
 def run_lfdem(lfdem: str, sigma: float, strain: float, start: float, config: Path, nice: int) -> dict:

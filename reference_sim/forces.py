@@ -164,6 +164,8 @@ def update_pairs(pos, radii, lx, ly, shear_offset, pi, pj, sc, nvec, rr, hh, kim
             state[p] = STATE_NONE
             xi[p, 0] = 0.0
             xi[p, 1] = 0.0
+            wrel[p, 0] = 0.0
+            wrel[p, 1] = 0.0
             frep[p] = 0.0
             step_coefficients(sc[p], h, MODE_NONE, delta, dash_normal, pc[p])
             continue
@@ -212,13 +214,13 @@ def relative_surface_velocity(pos, radii, ly, gamma, pi, pj, nvec, kimg, state, 
     """Tangential relative surface velocity w of every frictional contact (total velocities, LE jump included).
 
     w = tangential part of (v_j - v_i + k V e_x) - (a_i Omega_i + a_j Omega_j) e_z x n, V = gamma ly.
-    Returns max |w| over the static contacts and over the sliding ones (the dt rule's sliding speeds).
+    Returns max |w| over the static contacts and over the sliding ones (the dt rule's sliding speeds). A pair out
+    of contact keeps its last contact's w until it leaves the interaction range (update_pairs), as LF-DEM's
+    interaction keeps it: LF-DEM's dt rule reads it when the contact forms again (remember_sliding_speed).
     """
     w_static = w_sliding = 0.0
     for p in range(pi.shape[0]):
         if state[p] < STATE_STATIC:
-            wrel[p, 0] = 0.0
-            wrel[p, 1] = 0.0
             continue
         i = pi[p]
         j = pj[p]

@@ -172,6 +172,7 @@ def update_pairs_3d(pos, radii, lx, ly, lz, shear_offset, pi, pj, sc, nvec, rr, 
             mode[p] = MODE_NONE
             state[p] = STATE_NONE
             xi[p, :] = 0.0
+            wrel[p, :] = 0.0
             frep[p] = 0.0
             step_coefficients(sc[p], h, MODE_NONE, delta, dash_normal, pc[p])
             continue
@@ -214,11 +215,11 @@ def update_pairs_3d(pos, radii, lx, ly, lz, shear_offset, pi, pj, sc, nvec, rr, 
 def relative_surface_velocity_3d(radii, ly, gamma, pi, pj, nvec, kimg, state, vel, omega, wrel):
     """Tangential relative surface velocity w of every frictional contact (total velocities, LE jump included):
     w = (I - nn)[(v_j - v_i + k gamma ly e_x) - (a_i Omega_i + a_j Omega_j) x n]. Returns max |w| over the static
-    contacts and over the sliding ones."""
+    contacts and over the sliding ones. A pair out of contact keeps its last contact's w until it leaves the
+    interaction range, as in 2D (forces.relative_surface_velocity)."""
     w_static = w_sliding = 0.0
     for p in range(pi.shape[0]):
         if state[p] < STATE_STATIC:
-            wrel[p, :] = 0.0
             continue
         i = pi[p]
         j = pj[p]

@@ -304,8 +304,10 @@ def rule_speed(umax, w_static, w_sliding, prm, sv):
 
 @njit(cache=True)
 def remember_sliding_speed(state, wrel, prm, sv):
-    """With SLIDING_PREVIOUS, after the pair update: the largest |w| of this step's velocities over the contacts that
-    are still frictional, the sliding speed of the next step's dt rule (LF-DEM updates it with the interactions)."""
+    """With SLIDING_PREVIOUS, after the pair update: the largest |w| over the frictional contacts, the sliding speed
+    of the next step's dt rule, as LF-DEM updates it with the interactions: this step's w for a contact that was in
+    contact during the step, and for one that has just formed the w it had when it was last in contact (none, 0,
+    since it came within the interaction range; forces.relative_surface_velocity keeps it)."""
     if prm[P_SLIDING] == SLIDING_PREVIOUS:
         w2 = 0.0
         for p in range(state.shape[0]):

@@ -1,8 +1,10 @@
-"""benchmarks/lfdem_side_by_side.py --pool: several trajectories' records combined into the ratio of the means."""
+"""benchmarks/lfdem_side_by_side.py: --pool (several trajectories' records combined into the ratio of the means) and
+the sliding fraction before LF-DEM's outputs from an instrumented LF-DEM's log."""
 
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "lfdem_side_by_side.py"
@@ -33,3 +35,23 @@ def test_pool_gives_the_ratio_of_the_mean_cpu_with_its_error(side_by_side):
 def test_pool_of_one_trajectory_has_no_error(side_by_side):
     lines = side_by_side.pool_lines([("a", record("c1.dat", 200.0, 4.0))])
     assert lines[-1] == "| 10 | 1 | 200 | 4 | 50.0x | 50.0-50.0x |"
+
+
+def test_before_output_sliding_is_matched_to_the_frames_by_strain(side_by_side, tmp_path):
+    """Lines in any order among LF-DEM's own stderr; strains printed to 10 digits match the frames' 0.01 steps;
+    no contacts gives NaN (batch_stats leaves it out); no log, None."""
+    assert side_by_side.before_output_sliding(tmp_path, np.array([0.01])) is None
+    (tmp_path / "before_output.log").write_text("retrim\nBEFORE_OUTPUT 0.02 40 10\nBEFORE_OUTPUT 0.0100000000 8 2\n"
+                                                "BEFORE_OUTPUT 0.03 0 0\n")
+    got = side_by_side.before_output_sliding(tmp_path, np.array([0.01, 0.02, 0.03]))
+    assert got[:2].tolist() == [0.25, 0.25]
+    assert np.isnan(got[2])
+
+
+@pytest.mark.parametrize("text, message", [
+    ("BEFORE_OUTPUT 0.01 8\n", r"before_output.log:1: expected"),
+    ("BEFORE_OUTPUT 0.01 8 2\n", r"no BEFORE_OUTPUT line at strain 0.02 \(1 frames")])
+def test_before_output_log_errors_name_the_line_or_the_frame(side_by_side, tmp_path, text, message):
+    (tmp_path / "before_output.log").write_text(text)
+    with pytest.raises(SystemExit, match=message):
+        side_by_side.before_output_sliding(tmp_path, np.array([0.01, 0.02]))

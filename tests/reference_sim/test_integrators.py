@@ -64,10 +64,11 @@ def test_switching_scheme_mid_run_keeps_stepping():
         assert np.isfinite(sim.evaluate()["viscosity"])
 
 
-def _rule_speeds(sim) -> tuple[float, float, float]:
+def _rule_speeds(sim, frictional: np.ndarray) -> tuple[float, float, float]:
     """From the arrays after a step: its largest non-affine particle speed (from the PCG solution), its largest
-    contact sliding speed |w| (the relative surface velocities of its own velocities, before its pair update), and
-    that maximum over only the contacts still frictional after the update (what LF-DEM's next dt takes)."""
+    contact sliding speed |w| over the contacts ``frictional`` when it began (the relative surface velocities of
+    its own velocities, before its pair update), and that maximum over the contacts frictional after the update
+    (what LF-DEM's next dt takes; a contact that has just formed counts with the w of its last contact)."""
     from reference_sim import integrator as itg
     from reference_sim.forces import STATE_STATIC
 
@@ -75,29 +76,36 @@ def _rule_speeds(sim) -> tuple[float, float, float]:
     per = 3 * (sim.DOF // 3)  # unknowns per particle: (Ux, Uy, Oz) in 2D, (U, Omega) in 3D
     u = np.stack([g * sim.qp[c::per] + sim.qi[c::per] for c in range(sim.DIM)], axis=1)
     w = np.linalg.norm(sim.wrel, axis=1)
-    return float(np.linalg.norm(u, axis=1).max()), float(w.max()), float(w[sim.state >= STATE_STATIC].max())
+    return (float(np.linalg.norm(u, axis=1).max()), float(w[frictional].max(initial=0.0)),
+            float(w[sim.state >= STATE_STATIC].max(initial=0.0)))
 
 
-def check_dt_rule(sim, steps: int) -> None:
+def check_dt_rule(sim, steps: int) -> tuple[int, int]:
     """dt = disp_max / max(|U_na|, w) (and gamma dt <= disp_max; under implicit springs, at most the step the matrix
     was built for), recomputed from the arrays for ``steps`` single steps. ``current``: w of the step's own
     velocities; ``previous`` (LF-DEM, System::updateInteractions): the previous step's, over the contacts that
-    survived its pair update, which must change a quarter of the steps; ``none``: the step's own over the contacts
-    that were static when it began (in these states a sliding contact is rarely the fastest: test_rule_speed)."""
+    survived its pair update or formed in it, which must change a quarter of the steps; ``none``: the step's own
+    over the contacts that were static when it began (in these states a sliding contact is rarely the fastest:
+    test_rule_speed). A contact that forms keeps the w of its last contact (LF-DEM's interaction keeps its
+    relative_surface_velocity_sqnorm); a pair out of the interaction range has w = 0 (a new interaction). Returns
+    how many contacts formed again with a w kept, and after how many steps one of those was the largest w of the
+    contacts (the remembered sliding speed of 'previous')."""
     from reference_sim import integrator as itg
-    from reference_sim.forces import STATE_STATIC
+    from reference_sim.forces import MODE_NONE, STATE_STATIC
 
     disp_max = sim.params.disp_max
     rule = sim.params.dt_sliding_for(sim.DIM)
     implicit = sim.params.integrator == "implicit_springs"
-    differs = 0
-    _, _, w_prev = _rule_speeds(sim)
+    differs = reformed = decided = 0
+    _, _, w_prev = _rule_speeds(sim, sim.state >= STATE_STATIC)
     for _ in range(steps):
         t = sim.time
+        frictional = sim.state >= STATE_STATIC
         static = sim.state == STATE_STATIC
+        w_before = sim.wrel.copy()
         dt_matrix = float(sim.sv[itg.V_DTA])
         status = sim._advance(1e9, max_steps=1)
-        umax, w_now, w_kept = _rule_speeds(sim)
+        umax, w_now, w_kept = _rule_speeds(sim, frictional)
         w_static = float(np.linalg.norm(sim.wrel[static], axis=1).max(initial=0.0))
         w = {"current": w_now, "previous": w_prev, "none": w_static}[rule]
         rate_bound = disp_max / abs(float(sim.sv[itg.V_GAMMA]))
@@ -106,10 +114,18 @@ def check_dt_rule(sim, steps: int) -> None:
         if implicit and dt_matrix > 0.0:
             expected = min(expected, dt_matrix)
         assert sim.time - t == pytest.approx(expected, rel=1e-12)
+        formed = (sim.state >= STATE_STATIC) & ~frictional
+        assert np.array_equal(sim.wrel[formed], w_before[formed])
+        assert not sim.wrel[sim.mode == MODE_NONE].any()
+        reformed += int(np.count_nonzero(np.abs(w_before[formed]).sum(axis=1) > 0.0))
+        w_after = np.linalg.norm(sim.wrel, axis=1)
+        others = (sim.state >= STATE_STATIC) & ~formed
+        decided += bool(w_after[formed].max(initial=0.0) > w_after[others].max(initial=0.0))
         w_prev = w_kept
         if status == itg.ST_REBUILD:
             sim._rebuild()
     assert {"current": differs == 0, "previous": differs > steps // 4, "none": True}[rule], differs
+    return reformed, decided
 
 
 @pytest.mark.parametrize("scheme", [("euler", "current"), ("euler", "previous"), ("implicit_springs", "current"),
@@ -119,6 +135,22 @@ def test_dt_rule_takes_the_sliding_speed_of_the_step_it_is_asked_for(scheme):
     sliding contacts left out)."""
     integrator, dt_sliding = scheme
     check_dt_rule(_contact_rich(integrator, dt_sliding=dt_sliding), 40)
+
+
+def test_lfdem_dt_rule_counts_a_contact_that_forms_again_with_its_last_sliding_speed():
+    """At sigma = 1 contacts break and form again within a few tens of steps (LF-DEM's own run of the N = 500
+    oracle configuration: 1.3 formations a step, 99 % of them pairs that had touched before). LF-DEM's next dt
+    takes a contact that has just formed at the sliding speed of its last contact, which its interaction keeps
+    (Contact::incrementTangentialDisplacement, System::updateInteractions); leaving it out took 30 % fewer steps
+    per strain and halved z (docs/validation.md). Over 150 steps such a speed must often be the largest."""
+    from reference_sim import Params, Simulation, random_configuration
+
+    sim = Simulation(random_configuration(150, 0.76, seed=4),
+                     Params.preset("lfdem", control="stress", target=1.0, integrator="euler", dt_sliding="previous"))
+    sim.advance_to(0.3)
+    reformed, decided = check_dt_rule(sim, 150)
+    assert reformed > 10
+    assert decided > 10
 
 
 def test_rule_speed_takes_the_sliding_speed_it_is_asked_for():
@@ -163,14 +195,16 @@ def test_lfdem_dt_rule_takes_the_current_sliding_speed_once_after_an_output():
     configuration, so with ``dt_sliding='previous'`` the first step after each output takes its own sliding speed
     and the lag resumes from the next one."""
     from reference_sim import integrator as itg
+    from reference_sim.forces import STATE_STATIC
 
     sim = _contact_rich("euler", dt_sliding="previous")
     list(sim.run(strain=0.001, output_strain=0.001))
     assert sim.sv[itg.V_WPREV] < 0.0
     disp_max = sim.params.disp_max
     t = sim.time
+    frictional = sim.state >= STATE_STATIC
     sim._advance(1e9, max_steps=1)
-    umax, w_now, _ = _rule_speeds(sim)
+    umax, w_now, _ = _rule_speeds(sim, frictional)
     gamma = abs(float(sim.sv[itg.V_GAMMA]))
     assert sim.time - t == pytest.approx(min(disp_max / max(umax, w_now), disp_max / gamma), rel=1e-12)
     assert sim.sv[itg.V_WPREV] >= 0.0

@@ -141,8 +141,9 @@ def test_lfdem_dt_rule_counts_a_contact_that_forms_again_with_its_last_sliding_s
     """At sigma = 1 contacts break and form again within a few tens of steps (LF-DEM's own run of the N = 500
     oracle configuration: 1.3 formations a step, 99 % of them pairs that had touched before). LF-DEM's next dt
     takes a contact that has just formed at the sliding speed of its last contact, which its interaction keeps
-    (Contact::incrementTangentialDisplacement, System::updateInteractions); leaving it out took 30 % fewer steps
-    per strain and halved z (docs/validation.md). Over 150 steps such a speed must often be the largest."""
+    (Contact::incrementTangentialDisplacement, System::updateInteractions). Leaving it out, LF-DEM itself took 28 %
+    fewer steps over strain 0-1.5, and cfntool's z over strain 1-11 was 0.153 instead of 0.211 (LF-DEM 0.200;
+    docs/validation.md). Over 150 steps such a speed must often be the largest."""
     from reference_sim import Params, Simulation, random_configuration
 
     sim = Simulation(random_configuration(150, 0.76, seed=4),

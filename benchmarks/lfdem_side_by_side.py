@@ -63,6 +63,7 @@ CONFIG = ROOT / "tests" / "fixtures" / "validation" / "D2N500VF0.76Bidi1.4_0.5Sq
 STORE = Path(__file__).with_suffix(".json")
 STORE_3D = STORE.with_name(STORE.stem + "_3d.json")
 RANDOM = {2: (500, 0.76), 3: (500, 0.55)}  # dim -> (N, phi) of a random configuration, unless --n / --phi
+STATISTICS = ("viscosity", "shear_rate", "z", "sliding", "sliding_before_output")  # summarise(), where present
 BEFORE_OUTPUT_LOG = "before_output.log"  # an instrumented LF-DEM's stderr (before_output_sliding)
 ONE_THREAD = {"OMP_THREAD_LIMIT": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 
@@ -125,7 +126,7 @@ def summarise(table: dict[str, np.ndarray], start: float) -> dict[str, object]:
     keep = table["strain"] >= start - 1e-9
     out: dict[str, object] = {"frames": int(keep.sum()), "window": [float(table["strain"][keep].min()),
                                                                      float(table["strain"][keep].max())]}
-    for k in ("viscosity", "shear_rate", "z", "sliding", "sliding_before_output"):
+    for k in STATISTICS:
         if k in table:
             out[k] = batch_stats(table[k][keep])
     return out
@@ -138,7 +139,7 @@ def combine(parts: list[dict[str, object]]) -> dict[str, object]:
     w /= w.sum()
     out: dict[str, object] = {"frames": int(sum(p["frames"] for p in parts)), "trajectories": len(parts),
                               "strain_units": float(sum(p["window"][1] - p["window"][0] for p in parts))}
-    for k in ("viscosity", "shear_rate", "z", "sliding", "sliding_before_output"):
+    for k in STATISTICS:
         if not all(k in p for p in parts):
             continue
         means, ses = np.array([p[k] for p in parts], float).T

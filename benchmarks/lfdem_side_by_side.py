@@ -118,12 +118,17 @@ def frame_table(frames, counts) -> dict[str, np.ndarray]:
         frictional, sliding = counts(f)
         rows.append((f.strain, f.observables["shear_rate"], f.observables["viscosity"],
                      2.0 * len(f.contacts) / f.n, sliding / frictional if frictional else math.nan))
-    a = np.array(rows)
+    a = np.array(rows, float).reshape(-1, 5)
     return {k: a[:, i] for i, k in enumerate(("strain", "shear_rate", "viscosity", "z", "sliding"))}
 
 
 def summarise(table: dict[str, np.ndarray], start: float) -> dict[str, object]:
+    """Frames, strain window and batch statistics of the frames at strain >= ``start``; ValueError, saying where the
+    output ends, when there are none (a run still short of ``start``, or one that wrote no complete frame)."""
     keep = table["strain"] >= start - 1e-9
+    if not keep.any():
+        ends = f"its last frame is at strain {table['strain'].max():g}" if table["strain"].size else "no complete frame"
+        raise ValueError(f"no frame at strain >= {start:g} to average: {ends}")
     out: dict[str, object] = {"frames": int(keep.sum()), "window": [float(table["strain"][keep].min()),
                                                                      float(table["strain"][keep].max())]}
     for k in STATISTICS:
@@ -169,6 +174,15 @@ def before_output_sliding(work: Path, strains: np.ndarray) -> np.ndarray | None:
     return np.array([fractions[round(float(s), 6)] for s in strains])
 
 
+def particle_output(work: Path) -> Path:
+    """The one par_*.dat (LF-DEM's particle output) in ``work``; SystemExit naming what is there otherwise."""
+    found = sorted(work.glob("par_*.dat"))
+    if len(found) != 1:
+        raise SystemExit(f"{work}: expected one LF-DEM particle output par_*.dat, found "
+                         + (", ".join(p.name for p in found) if found else "none"))
+    return found[0]
+
+
 def lfdem_output_table(work: Path) -> dict[str, np.ndarray]:
     """frame_table of the LF-DEM output in ``work`` (par_ with int_ and data_), up to its last complete frame: a run
     stopped early (killed) leaves a cut last frame, which is reported on stderr and left out. With an instrumented
@@ -186,7 +200,7 @@ def lfdem_output_table(work: Path) -> dict[str, np.ndarray]:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the reader's caution about LF-DEM's printed sliding states
-        traj = cfntool.open(str(next(work.glob("par_*.dat"))))
+        traj = cfntool.open(str(particle_output(work)))
         table = frame_table(complete(traj), lambda f: (int(np.sum(f.contacts.state >= 2)),
                                                        int(np.sum(f.contacts.state == 3))))
     before = before_output_sliding(work, table["strain"])
@@ -445,7 +459,12 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
     if lfdem_config_dimension(args.config) != args.dim:
         raise SystemExit(f"{args.config} is not a {args.dim}D configuration (pass --dim)")
     if args.summarise_lfdem:
-        parts = [summarise(lfdem_output_table(d), args.from_strain) for d in args.summarise_lfdem]
+        parts = []
+        for d in args.summarise_lfdem:
+            try:
+                parts.append(summarise(lfdem_output_table(d), args.from_strain))
+            except ValueError as exc:
+                raise SystemExit(f"{d}: {exc}") from None
         for d, part in zip(args.summarise_lfdem, parts):
             print(d, json.dumps(part))
         if len(parts) > 1:

@@ -1,5 +1,5 @@
-"""benchmarks/lfdem_side_by_side.py: --pool (several trajectories' records combined into the ratio of the means) and
-the sliding fraction before LF-DEM's outputs from an instrumented LF-DEM's log."""
+"""benchmarks/lfdem_side_by_side.py: --pool (several trajectories' records combined into the ratio of the means), the
+sliding fraction before LF-DEM's outputs from an instrumented LF-DEM's log, and the messages for output it cannot average."""
 
 import importlib.util
 from pathlib import Path
@@ -55,3 +55,24 @@ def test_before_output_log_errors_name_the_line_or_the_frame(side_by_side, tmp_p
     (tmp_path / "before_output.log").write_text(text)
     with pytest.raises(SystemExit, match=message):
         side_by_side.before_output_sliding(tmp_path, np.array([0.01, 0.02]))
+
+
+def test_summarise_says_where_the_output_ends_when_the_window_is_empty(side_by_side):
+    """A run still short of --from-strain (read while LF-DEM writes), or one with no complete frame: a message, not
+    numpy's reduction error."""
+    table = side_by_side.frame_table([], lambda f: (0, 0))
+    assert table["strain"].shape == (0,)
+    with pytest.raises(ValueError, match="no frame at strain >= 1 to average: no complete frame"):
+        side_by_side.summarise(table, 1.0)
+    table = {"strain": np.array([0.01, 0.02]), "viscosity": np.array([1.0, 2.0])}
+    with pytest.raises(ValueError, match="its last frame is at strain 0.02"):
+        side_by_side.summarise(table, 1.0)
+    assert side_by_side.summarise(table, 0.02)["window"] == [0.02, 0.02]
+
+
+@pytest.mark.parametrize("names, message", [((), "found none"), (("par_a.dat", "par_b.dat"), "par_a.dat, par_b.dat")])
+def test_particle_output_must_be_one_file(side_by_side, tmp_path, names, message):
+    for name in names:
+        (tmp_path / name).write_text("")
+    with pytest.raises(SystemExit, match=message):
+        side_by_side.particle_output(tmp_path)

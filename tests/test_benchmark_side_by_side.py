@@ -1,5 +1,6 @@
 """benchmarks/lfdem_side_by_side.py: --pool (several trajectories' records combined into the ratio of the means), the
-sliding fraction before LF-DEM's outputs from an instrumented LF-DEM's log, and the messages for output it cannot average."""
+sliding fraction before LF-DEM's outputs from an instrumented LF-DEM's log, and the messages for output it cannot
+average."""
 
 import importlib.util
 from pathlib import Path

@@ -65,12 +65,14 @@ ERROR_VARIANTS = [  # (label, overrides); the first is the reference
     ("implicit_springs, tol 1e-6", {"solver_tol": 1e-6}),
     ("implicit_springs, tol 1e-3 (the default before 2026-12-18)", {"solver_tol": 1e-3}),
     ("implicit_springs, tol 1e-2", {"solver_tol": 1e-2}),
-    ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6", {"integrator": "euler"}),
+    ("euler, disp_max 1e-3, tol 1e-6 (the step's own sliding speed in the dt rule)", {"integrator": "euler"}),
+    ("euler with LF-DEM's dt rule (`dt_sliding=previous`: LF-DEM's scheme), disp_max 1e-3, tol 1e-6",
+     {"integrator": "euler", "dt_sliding": "previous"}),
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, disp_max 2.5e-4", {"integrator": "euler", "disp_max": 2.5e-4}),
 ]
-OTHER_SIGMA_ROWS = (0, 2, 3, 4, 5, 7, 8, 10, 13, 15)  # sigma = 1 and 30: reference, defaults, options, larger steps,
-# the previous tolerance, Euler
+OTHER_SIGMA_ROWS = (0, 2, 3, 4, 5, 7, 8, 10, 13, 15, 16)  # sigma = 1 and 30: reference, defaults, options, larger
+# steps, the previous tolerance, Euler with either dt rule
 
 
 def _superlu_ms(sim) -> float:

@@ -3,7 +3,7 @@
 Usage: python benchmarks/refsim_3d.py [--quick] [--out FILE]
 
 N = 200 spheres at phi 0.55 (cfntool's random configuration, seed 1), sigma = 10, LF-DEM's parameters (preset
-``lfdem``). A common prefix to strain 0.5 with explicit Euler (LF-DEM's scheme), then, from 6 states 0.05 strain
+``lfdem``). A common prefix to strain 0.5 with explicit Euler, then, from 6 states 0.05 strain
 apart, a window of 0.01 strain with outputs every 0.001 for each setting, each setting in its own subprocess
 (refsim.py's error case). The windows are short enough for the trajectories to stay together, so the deviations
 from the reference (explicit Euler at disp_max 1e-3/16, PCG tol 1e-10; the row at 1e-3/8 checks it) are the
@@ -24,7 +24,9 @@ REFERENCE = {"integrator": "euler", "disp_max": 1e-3 / 16, "solver_tol": 1e-10}
 EULER = [  # (label, overrides); the first is the reference
     ("reference: euler, disp_max 6.3e-5, tol 1e-10", REFERENCE),
     ("euler, disp_max 1.3e-4, tol 1e-10 (convergence check)", {**REFERENCE, "disp_max": 1e-3 / 8}),
-    ("euler (LF-DEM's scheme), disp_max 1e-3, tol 1e-6", {"integrator": "euler"}),
+    ("euler, disp_max 1e-3, tol 1e-6 (the step's own sliding speed in the dt rule)", {"integrator": "euler"}),
+    ("euler with LF-DEM's dt rule (`dt_sliding=previous`: LF-DEM's scheme), disp_max 1e-3, tol 1e-6",
+     {"integrator": "euler", "dt_sliding": "previous"}),
     ("euler, disp_max 5e-4", {"integrator": "euler", "disp_max": 5e-4}),
     ("euler, tol 1e-4", {"integrator": "euler", "solver_tol": 1e-4}),
     ("euler, tol 1e-3", {"integrator": "euler", "solver_tol": 1e-3}),

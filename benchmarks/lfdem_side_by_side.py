@@ -465,8 +465,7 @@ def compare(args: argparse.Namespace, what: str, flags: str, shown: str | None) 
                 parts.append(summarise(lfdem_output_table(d), args.from_strain))
             except ValueError as exc:
                 raise SystemExit(f"{d}: {exc}") from None
-        for d, part in zip(args.summarise_lfdem, parts):
-            print(d, json.dumps(part))
+            print(d, json.dumps(parts[-1]))
         if len(parts) > 1:
             print("combined", json.dumps(combine(parts)))
         return
